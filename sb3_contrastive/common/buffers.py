@@ -1,0 +1,275 @@
+"""Episodic goal buffer: whole episodes, each state stored once, geometric future-goal sampling."""
+
+import warnings
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import BaseBuffer
+from stable_baselines3.common.preprocessing import get_obs_shape
+from stable_baselines3.common.vec_env import VecNormalize
+
+
+class GoalReplayBufferSamples(NamedTuple):
+    """
+    A batch of ``(s_t, a_t, g)`` triples.
+
+    :param observations: the requested observation keys of ``s_t``
+    :param actions: ``a_t``, scaled to [-1, 1]
+    :param goals: the achieved goal of a strictly-future state ``s_{t+k}`` of the same episode
+    """
+
+    observations: dict[str, th.Tensor]
+    actions: th.Tensor
+    goals: th.Tensor
+
+
+class EpisodicGoalBuffer(BaseBuffer):
+    """
+    Replay buffer of whole episodes for goal-conditioned contrastive RL.
+
+    Each env owns a column of ``buffer_size // n_envs`` rows used as a ring. An episode of ``T``
+    transitions occupies ``T + 1`` consecutive rows of its env's column: the ``T`` observations at
+    which an action was taken, then the terminal observation (whose action slot is unused). No
+    ``next_observations`` copy is kept and no reward is stored or recomputed.
+
+    A sampled transition ``(s_t, a_t)`` is paired with the achieved goal of ``s_{t+k}``, where
+    ``P(k) ∝ gamma^k`` for ``k = 1 .. T - t`` (strictly future, truncated at the episode's last state).
+    Only finished episodes are sampled; an episode that the ring starts to overwrite is dropped whole.
+
+    :param buffer_size: Max number of stored states (rows), over all envs
+    :param observation_space: Dict observation space of the env
+    :param action_space: Action space (actions are stored as given, i.e. scaled to [-1, 1] by SB3)
+    :param device: PyTorch device of the sampled tensors
+    :param n_envs: Number of parallel environments
+    :param gamma: Discount of the geometric future-goal offset, in (0, 1)
+    :param achieved_goal_key: Observation key whose future value becomes the goal
+    :param desired_goal_key: Observation key whose ``VecNormalize`` statistics normalise the sampled goals
+    :param observation_keys: Observation keys returned by ``sample`` (default: all keys)
+    :param optimize_memory_usage: Unused; accepted for SB3 API compatibility (states are never stored twice)
+    """
+
+    observation_space: spaces.Dict
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Dict,
+        action_space: spaces.Space,
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        gamma: float = 0.99,
+        achieved_goal_key: str = "achieved_goal",
+        desired_goal_key: str = "desired_goal",
+        observation_keys: Sequence[str] | None = None,
+        optimize_memory_usage: bool = False,
+    ):
+        if not isinstance(observation_space, spaces.Dict):
+            raise TypeError(f"EpisodicGoalBuffer needs a Dict observation space, got {observation_space}.")
+        if not 0.0 < gamma < 1.0:
+            raise ValueError(f"gamma must lie strictly between 0 and 1 for geometric goal sampling, got {gamma}.")
+        for key in (achieved_goal_key, desired_goal_key, *(observation_keys or ())):
+            if key not in observation_space.spaces:
+                raise KeyError(f"Observation key {key!r} is not in the observation space {list(observation_space.spaces)}.")
+        super().__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs)
+        self.buffer_size = max(buffer_size // n_envs, 1)
+        self.gamma = gamma
+        self.achieved_goal_key = achieved_goal_key
+        self.desired_goal_key = desired_goal_key
+        self.observation_keys = list(observation_keys or observation_space.spaces)
+
+        shape = (self.buffer_size, self.n_envs)
+        self.observations = {
+            key: np.zeros((*shape, *get_obs_shape(space)), dtype=space.dtype)  # type: ignore[arg-type]
+            for key, space in observation_space.spaces.items()
+        }
+        self.actions = np.zeros((*shape, self.action_dim), dtype=np.float32)
+        # Row of the first state of the episode that owns the row.
+        self.episode_start = np.zeros(shape, dtype=np.int32)
+        # Transitions in the owning episode once it has finished; 0 while unfinished or dropped.
+        self.episode_length = np.zeros(shape, dtype=np.int32)
+        self.reset()
+
+    def reset(self) -> None:
+        super().reset()
+        self.episode_length[:] = 0
+        self.column_pos = np.zeros(self.n_envs, dtype=np.int64)
+        self.column_full = np.zeros(self.n_envs, dtype=bool)
+        # States written so far in each env's unfinished episode.
+        self.current_states = np.zeros(self.n_envs, dtype=np.int64)
+        self.n_transitions = 0
+
+    def size(self) -> int:
+        """
+        :return: Number of stored states (rows in use), over all envs
+        """
+        return int(np.where(self.column_full, self.buffer_size, self.column_pos).sum())
+
+    @property
+    def nbytes(self) -> int:
+        """
+        :return: Bytes held by the buffer's arrays
+        """
+        arrays = [*self.observations.values(), self.actions, self.episode_start, self.episode_length]
+        return sum(array.nbytes for array in arrays)
+
+    def add(  # type: ignore[override]
+        self,
+        obs: dict[str, np.ndarray],
+        next_obs: dict[str, np.ndarray],
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        """
+        Store one step of every env. ``next_obs`` is only read for the envs whose episode ended
+        (it then holds the terminal observation, as ``OffPolicyAlgorithm._store_transition`` passes it).
+
+        :param obs: Observations at which the actions were taken
+        :param next_obs: Observations after the step
+        :param action: Actions taken, scaled to [-1, 1]
+        :param reward: Unused: contrastive RL needs no reward
+        :param done: Whether each env's episode ended (terminated or truncated)
+        :param infos: Unused
+        """
+        action = np.asarray(action, dtype=np.float32).reshape(self.n_envs, self.action_dim)
+        done_envs = np.flatnonzero(done)
+        terminal_obs = {key: np.asarray(value)[done_envs] for key, value in next_obs.items()}
+        _check_finite(obs, action)
+        _check_finite(terminal_obs)
+        self._write_states(obs, np.arange(self.n_envs), action)
+        if len(done_envs) > 0:
+            self._write_states(terminal_obs, done_envs)
+            for env_idx in done_envs:
+                self._end_episode(int(env_idx))
+
+    def _write_states(self, obs: dict[str, np.ndarray], env_indices: np.ndarray, action: np.ndarray | None = None) -> None:
+        rows = self.column_pos[env_indices]
+        for env_idx, row in zip(env_indices, rows, strict=True):
+            if self.episode_length[row, env_idx] > 0:
+                self._drop_episode_from(int(row), int(env_idx))
+        for key, value in obs.items():
+            self.observations[key][rows, env_indices] = np.asarray(value).reshape(len(env_indices), *self.obs_shape[key])
+        self.actions[rows, env_indices] = 0.0 if action is None else action
+        self.episode_start[rows, env_indices] = (rows - self.current_states[env_indices]) % self.buffer_size
+        self.current_states[env_indices] += 1
+        self.column_pos[env_indices] = (rows + 1) % self.buffer_size
+        self.column_full[env_indices] |= rows + 1 == self.buffer_size
+
+    def _rows_from(self, start: int, count: int) -> np.ndarray:
+        return (start + np.arange(count)) % self.buffer_size
+
+    def _drop_episode_from(self, row: int, env_idx: int) -> None:
+        """Invalidate a finished episode that the ring is about to overwrite, from ``row`` to its end."""
+        length = int(self.episode_length[row, env_idx])
+        last_row = int(self.episode_start[row, env_idx]) + length
+        self.episode_length[self._rows_from(row, (last_row - row) % self.buffer_size + 1), env_idx] = 0
+        self.n_transitions -= length
+
+    def _end_episode(self, env_idx: int) -> None:
+        n_states = int(self.current_states[env_idx])
+        if n_states > self.buffer_size:
+            warnings.warn(
+                f"An episode of {n_states} states does not fit in the {self.buffer_size} rows each env has: "
+                "it was dropped. Increase buffer_size.",
+                stacklevel=2,
+            )
+        elif n_states >= 2:
+            start = (int(self.column_pos[env_idx]) - n_states) % self.buffer_size
+            self.episode_length[self._rows_from(start, n_states), env_idx] = n_states - 1
+            self.n_transitions += n_states - 1
+        self.current_states[env_idx] = 0
+
+    def truncate_last_trajectory(self) -> None:
+        """
+        End every unfinished episode at its last stored state (that state's action is dropped), so
+        that it can be sampled and is not continued by the observations of a different episode.
+        Call it before an env is reset mid-episode, e.g. when training resumes after loading.
+        """
+        for env_idx in np.flatnonzero(self.current_states):
+            self._end_episode(int(env_idx))
+
+    def _valid(self, rows: np.ndarray, env_indices: np.ndarray) -> np.ndarray:
+        length = self.episode_length[rows, env_indices]
+        offset = (rows - self.episode_start[rows, env_indices]) % self.buffer_size
+        return (length > 0) & (offset < length)
+
+    def _sample_transitions(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
+        """Uniform sample of stored transitions, by rejection from the filled rows of all columns."""
+        if self.n_transitions <= 0:
+            raise RuntimeError(
+                "The replay buffer holds no finished episode yet: collect at least one whole episode "
+                "(e.g. raise learning_starts above the episode length) before sampling."
+            )
+        n_rows = int(self.buffer_size if self.column_full.any() else self.column_pos.max())
+        acceptance = self.n_transitions / (n_rows * self.n_envs)
+        rows_out, envs_out = [], []
+        missing = batch_size
+        while missing > 0:
+            n_candidates = int(missing / acceptance * 1.1) + 16
+            rows = np.random.randint(0, n_rows, size=n_candidates)
+            env_indices = np.random.randint(0, self.n_envs, size=n_candidates)
+            keep = np.flatnonzero(self._valid(rows, env_indices))[:missing]
+            rows_out.append(rows[keep])
+            envs_out.append(env_indices[keep])
+            missing -= len(keep)
+        return np.concatenate(rows_out), np.concatenate(envs_out)
+
+    def sample_future_offsets(self, rows: np.ndarray, env_indices: np.ndarray) -> np.ndarray:
+        """
+        :param rows: Rows of valid transitions
+        :param env_indices: Their env columns
+        :return: Offsets ``k >= 1`` with ``P(k) ∝ gamma^k``, truncated at each episode's last state
+        """
+        position = (rows - self.episode_start[rows, env_indices]) % self.buffer_size
+        horizon = self.episode_length[rows, env_indices] - position
+        uniform = np.random.random(len(rows)) * -np.expm1(horizon * np.log(self.gamma))
+        offsets = np.ceil(np.log1p(-uniform) / np.log(self.gamma))
+        return np.clip(offsets, 1, horizon).astype(np.int64)
+
+    def sample(self, batch_size: int, env: VecNormalize | None = None) -> GoalReplayBufferSamples:  # type: ignore[override]
+        """
+        :param batch_size: Number of ``(s_t, a_t, g)`` triples
+        :param env: ``VecNormalize`` wrapper whose statistics normalise the observations and goals
+        :return: The batch, as tensors on the buffer's device
+        """
+        rows, env_indices = self._sample_transitions(batch_size)
+        goal_rows = (rows + self.sample_future_offsets(rows, env_indices)) % self.buffer_size
+        observations = {key: self.observations[key][rows, env_indices] for key in self.observation_keys}
+        goals = self.observations[self.achieved_goal_key][goal_rows, env_indices]
+        if env is not None and env.norm_obs:
+            observations = {key: _normalize(env, key, value) for key, value in observations.items()}
+            goals = _normalize(env, self.desired_goal_key, goals)
+        return GoalReplayBufferSamples(
+            observations={key: self._to_torch(value) for key, value in observations.items()},
+            actions=self._to_torch(self.actions[rows, env_indices]),
+            goals=self._to_torch(goals),
+        )
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> Any:
+        raise NotImplementedError("EpisodicGoalBuffer samples whole episodes: call sample().")
+
+    def _to_torch(self, array: np.ndarray) -> th.Tensor:
+        dtype = th.float32 if np.issubdtype(array.dtype, np.floating) else None
+        return th.as_tensor(array, dtype=dtype, device=self.device)
+
+
+def _normalize(env: VecNormalize, key: str, value: np.ndarray) -> np.ndarray:
+    if env.norm_obs_keys is not None and key in env.norm_obs_keys:
+        return env._normalize_obs(value, env.obs_rms[key])  # type: ignore[index]
+    return value
+
+
+def _check_finite(obs: dict[str, np.ndarray], action: np.ndarray | None = None) -> None:
+    for key, value in obs.items():
+        value = np.asarray(value)
+        if np.issubdtype(value.dtype, np.floating) and not np.isfinite(value).all():
+            raise ValueError(
+                f"The env returned NaN or inf in observation key {key!r}: fix the env "
+                "(wrap it with stable_baselines3.common.vec_env.VecCheckNan to find the step) before storing it."
+            )
+    if action is not None and not np.isfinite(action).all():
+        raise ValueError("An action holds NaN or inf: the policy diverged; lower the learning rate or check the inputs.")

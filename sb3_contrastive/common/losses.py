@@ -1,0 +1,38 @@
+"""Contrastive critic losses on a logits matrix ``L[n, i, j] = f_n(s_i, a_i, g_j)``.
+
+Row ``i`` of the batch holds a transition and its positive (future) goal ``g_i`` on the diagonal; the
+goals of the other rows are samples of the goal marginal ``p(g)`` and serve as negatives.
+"""
+
+import torch as th
+import torch.nn.functional as F
+
+
+def nce_loss(logits: th.Tensor) -> th.Tensor:
+    """
+    Binary NCE (the paper's default): binary cross-entropy of every entry against the identity.
+
+    With one positive and ``B - 1`` negatives per row its optimum is
+    ``f*(s, a, g) = log(p(s_t+ = g | s, a) / p(g)) - log(B - 1)``: the paper's ratio up to a constant
+    that no action choice sees.
+
+    :param logits: ``(n_critics, B, B)`` logits matrix
+    :return: The mean loss over critics and all ``B^2`` entries
+    """
+    labels = th.eye(logits.shape[-1], device=logits.device).expand_as(logits)
+    return F.binary_cross_entropy_with_logits(logits, labels)
+
+
+def infonce_loss(logits: th.Tensor, logsumexp_coef: float = 1e-2) -> th.Tensor:
+    """
+    Contrastive RL (CPC), appendix C: row-wise softmax cross-entropy with the diagonal as the label,
+    plus ``logsumexp_coef * logsumexp(L, axis=1)^2``, which pins the free per-row constant ``c(s, a)``.
+
+    :param logits: ``(n_critics, B, B)`` logits matrix
+    :param logsumexp_coef: Coefficient of the logsumexp regulariser (1e-2 in the paper)
+    :return: The mean loss over critics and rows
+    """
+    n_critics, batch_size, _ = logits.shape
+    labels = th.arange(batch_size, device=logits.device).repeat(n_critics)
+    flat = logits.reshape(n_critics * batch_size, batch_size)
+    return F.cross_entropy(flat, labels) + logsumexp_coef * th.logsumexp(flat, dim=1).square().mean()

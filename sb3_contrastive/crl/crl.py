@@ -1,0 +1,333 @@
+"""Contrastive RL (Eysenbach, Zhang, Salakhutdinov and Levine, NeurIPS 2022)."""
+
+import io
+import pathlib
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.save_util import load_from_pkl
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+
+from sb3_contrastive.common.buffers import EpisodicGoalBuffer
+from sb3_contrastive.common.losses import infonce_loss, nce_loss
+from sb3_contrastive.crl.policies import ContrastivePolicy, MultiInputPolicy
+
+SelfContrastiveRL = TypeVar("SelfContrastiveRL", bound="ContrastiveRL")
+
+CRITIC_LOSSES = ("nce", "cpc")
+
+
+class ContrastiveRL(OffPolicyAlgorithm):
+    """
+    Contrastive RL: goal-conditioned RL whose critic ``f(s, a, g) = phi(s, a) . psi(g)`` is trained by
+    contrastive learning to classify future goals of a transition against goals of other transitions.
+    No reward and no TD backup are used: at the NCE optimum ``exp f`` is (up to a constant) the
+    discounted occupancy ``p(s_t+ = g | s, a) / p(g)``, i.e. the Q-function of the goal-reaching reward
+    (Proposition 1). The actor maximises ``f(s, pi(s, g), g)``.
+
+    Paper: https://arxiv.org/abs/2206.07568. Defaults follow its Table 2 (state-based, online).
+
+    :param policy: The policy model to use (``"MultiInputPolicy"`` or a ``ContrastivePolicy`` subclass)
+    :param env: The goal-conditioned environment (Dict observations) to learn from
+        (if registered in Gymnasium, can be str; can be None for loading trained models)
+    :param learning_rate: Adam learning rate of the actor, the critic and the entropy coefficient
+        (can be a function of the remaining progress)
+    :param buffer_size: Size of the replay buffer, in stored states
+    :param learning_starts: How many random-action steps to collect before learning starts
+    :param batch_size: Minibatch size B of each gradient update (each batch gives B^2 critic pairs)
+    :param gamma: The discount factor of the future-goal distribution
+    :param train_freq: Collect this many steps per env between two training phases
+        (or a tuple of frequency and unit, like ``(16, "step")``)
+    :param gradient_steps: Gradient steps of each training phase (-1: as many as env steps collected)
+    :param loss: Critic objective: ``"nce"`` (binary NCE, the paper's default) or ``"cpc"`` (InfoNCE)
+    :param logsumexp_coef: Coefficient of the ``logsumexp^2`` regulariser of the ``"cpc"`` loss
+    :param ent_coef: Entropy coefficient alpha of the actor loss: a float (0 for state-based tasks, as in
+        the paper), or ``"auto"`` (``"auto_0.1"`` to start at 0.1) to learn it towards ``target_entropy``
+    :param target_entropy: Target entropy when alpha is learned (``"auto"``: ``-dim(a)``, as for image tasks)
+    :param random_goal_fraction: Fraction of actor-loss goals that are random goals (the goals of other
+        transitions of the batch); the rest are the transitions' own future goals. 1.0 in the paper.
+    :param replay_buffer_class: Replay buffer class (an ``EpisodicGoalBuffer`` subclass)
+    :param replay_buffer_kwargs: Keyword arguments of the replay buffer
+    :param policy_kwargs: Keyword arguments of the policy (``net_arch``, ``repr_dim``, ``n_critics``,
+        ``state_keys``, ``goal_key``, ``achieved_goal_key``, ...)
+    :param stats_window_size: Window size for the rollout logging, in episodes
+    :param tensorboard_log: The log location for tensorboard (if None, no logging)
+    :param verbose: Verbosity level: 0 for no output, 1 for info messages, 2 for debug messages
+    :param seed: Seed for the pseudo random generators
+    :param device: Device (cpu, cuda, ...) on which the code should be run ("auto": cuda when available)
+    :param _init_setup_model: Whether or not to build the network at the creation of the instance
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MultiInputPolicy": MultiInputPolicy}
+    policy: ContrastivePolicy
+    replay_buffer: EpisodicGoalBuffer | None  # type: ignore[assignment]
+
+    def __init__(
+        self,
+        policy: str | type[ContrastivePolicy],
+        env: GymEnv | str | None,
+        learning_rate: float | Schedule = 3e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 10_000,
+        batch_size: int = 256,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 16,
+        gradient_steps: int = 16,
+        loss: str = "nce",
+        logsumexp_coef: float = 1e-2,
+        ent_coef: str | float = 0.0,
+        target_entropy: str | float = "auto",
+        random_goal_fraction: float = 1.0,
+        replay_buffer_class: type[EpisodicGoalBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        super().__init__(
+            policy,
+            env,  # type: ignore[arg-type]
+            learning_rate,
+            buffer_size,
+            learning_starts,
+            batch_size,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            replay_buffer_class=replay_buffer_class,  # type: ignore[arg-type]
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            sde_support=False,
+            supported_action_spaces=(spaces.Box,),
+            support_multi_env=True,
+        )
+        self.loss = loss
+        self.logsumexp_coef = logsumexp_coef
+        self.ent_coef = ent_coef
+        self.target_entropy = target_entropy
+        self.random_goal_fraction = random_goal_fraction
+        self.log_ent_coef: th.Tensor | None = None
+        self.ent_coef_optimizer: th.optim.Adam | None = None
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        if not (isinstance(self.policy_class, type) and issubclass(self.policy_class, ContrastivePolicy)):
+            raise TypeError(
+                f"The policy {self.policy_class} is not a ContrastivePolicy: a zip saved by another algorithm "
+                "must be loaded with that algorithm's class (e.g. SAC.load), not ContrastiveRL.load."
+            )
+        if self.loss not in CRITIC_LOSSES:
+            raise ValueError(f"Unknown critic loss {self.loss!r}: choose one of {CRITIC_LOSSES}.")
+        if not 0.0 <= self.random_goal_fraction <= 1.0:
+            raise ValueError(f"random_goal_fraction must lie in [0, 1], got {self.random_goal_fraction}.")
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        self.policy = self.policy_class(  # type: ignore[assignment]
+            self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
+        )
+        self.policy = self.policy.to(self.device)
+        self.actor = self.policy.actor
+        self.critic = self.policy.critic
+        self._convert_train_freq()
+        # The buffer is built lazily (see `_setup_learn`): evaluating a loaded model allocates none.
+        if self.env is not None:
+            self._setup_replay_buffer()
+
+        if self.target_entropy == "auto":
+            self.target_entropy = -float(np.prod(self.action_space.shape))  # type: ignore[arg-type]
+        self.target_entropy = float(self.target_entropy)
+        if isinstance(self.ent_coef, str) and self.ent_coef.startswith("auto"):
+            init_value = float(self.ent_coef.split("_")[1]) if "_" in self.ent_coef else 1.0
+            if init_value <= 0:
+                raise ValueError(f"The initial value of ent_coef must be positive, got {self.ent_coef!r}.")
+            self.log_ent_coef = th.log(th.full((1,), init_value, device=self.device)).requires_grad_(True)
+            self.ent_coef_optimizer = th.optim.Adam([self.log_ent_coef], lr=self.lr_schedule(1))
+        else:
+            self.ent_coef_tensor = th.tensor(float(self.ent_coef), device=self.device)
+
+    def _setup_replay_buffer(self) -> None:
+        if self.replay_buffer is not None:
+            return
+        buffer_class = self.replay_buffer_class or EpisodicGoalBuffer
+        if not issubclass(buffer_class, EpisodicGoalBuffer):
+            raise TypeError(f"ContrastiveRL samples whole episodes: replay_buffer_class must subclass EpisodicGoalBuffer, got {buffer_class}.")
+        buffer_kwargs = {
+            "gamma": self.gamma,
+            "achieved_goal_key": self.policy.achieved_goal_key,
+            "desired_goal_key": self.policy.goal_key,
+            "observation_keys": self.policy.state_keys,
+            **self.replay_buffer_kwargs,
+        }
+        self.replay_buffer = buffer_class(
+            self.buffer_size,
+            self.observation_space,  # type: ignore[arg-type]
+            self.action_space,
+            device=self.device,
+            n_envs=self.n_envs,
+            **buffer_kwargs,
+        )
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, Any]:
+        if self.replay_buffer is None:
+            self._setup_replay_buffer()
+        elif reset_num_timesteps or self._last_obs is None:
+            # The env is about to be reset: the episodes it was in the middle of end here.
+            self.replay_buffer.truncate_last_trajectory()
+        assert self.env is not None and self.replay_buffer is not None
+        if self.replay_buffer.n_envs != self.env.num_envs:
+            raise ValueError(
+                f"The replay buffer holds episodes of {self.replay_buffer.n_envs} envs but the env has "
+                f"{self.env.num_envs}: train with the same number of envs, or start a new buffer (model.replay_buffer = None)."
+            )
+        return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+
+    def train(self, gradient_steps: int, batch_size: int = 256) -> None:
+        assert self.replay_buffer is not None
+        self.policy.set_training_mode(True)
+        optimizers = [self.actor.optimizer, self.critic.optimizer]
+        if self.ent_coef_optimizer is not None:
+            optimizers.append(self.ent_coef_optimizer)
+        self._update_learning_rate(optimizers)
+        actor_params = list(self.actor.parameters())
+        critic_losses, actor_losses, log_probs, ent_coefs = [], [], [], []
+
+        for _ in range(gradient_steps):
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            goals = {self.policy.goal_key: data.goals}
+
+            # Critic: B x B logits, positives on the diagonal, the other rows' goals as negatives.
+            phi = self.critic.phi(data.observations, data.actions)
+            psi = self.critic.psi(goals)
+            logits = th.bmm(phi, psi.transpose(1, 2))
+            if self.loss == "nce":
+                critic_loss = nce_loss(logits)
+            else:
+                critic_loss = infonce_loss(logits, self.logsumexp_coef)
+
+            # Actor: maximise f(s, a ~ pi(s, g), g), with g another row's goal (random) or the row's own.
+            actor_goals, actor_psi = data.goals.roll(1, dims=0), psi.detach().roll(1, dims=1)
+            if self.random_goal_fraction < 1.0:
+                use_random = th.rand(len(data.actions), device=self.device) < self.random_goal_fraction
+                actor_goals = th.where(use_random.unsqueeze(1), actor_goals, data.goals)
+                actor_psi = th.where(use_random.unsqueeze(1), actor_psi, psi.detach())
+            actions_pi, log_prob = self.actor.action_log_prob(self.policy.actor_input(data.observations, actor_goals))
+            q_pi = (self.critic.phi(data.observations, actions_pi) * actor_psi).sum(-1).min(dim=0).values
+
+            ent_coef = self.ent_coef_tensor if self.log_ent_coef is None else th.exp(self.log_ent_coef.detach())
+            actor_loss = (ent_coef * log_prob - q_pi).mean()
+
+            self.critic.optimizer.zero_grad()
+            critic_loss.backward()
+            self.actor.optimizer.zero_grad()
+            # Only the actor's gradients: the critic is not trained through the actor loss.
+            actor_loss.backward(inputs=actor_params)
+            self.critic.optimizer.step()
+            self.actor.optimizer.step()
+
+            if self.ent_coef_optimizer is not None and self.log_ent_coef is not None:
+                ent_coef_loss = -(self.log_ent_coef * (log_prob.detach() + self.target_entropy)).mean()
+                self.ent_coef_optimizer.zero_grad()
+                ent_coef_loss.backward()
+                self.ent_coef_optimizer.step()
+
+            critic_losses.append(critic_loss.detach())
+            actor_losses.append(actor_loss.detach())
+            log_probs.append(log_prob.detach().mean())
+            ent_coefs.append(ent_coef)
+
+        self._n_updates += gradient_steps
+        critic_loss_mean = th.stack(critic_losses).mean().item()
+        if not np.isfinite(critic_loss_mean):
+            raise FloatingPointError(
+                f"The critic loss became {critic_loss_mean} after {self._n_updates} gradient steps: "
+                "lower the learning rate, or normalise large observations (VecNormalize)."
+            )
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/critic_loss", critic_loss_mean)
+        self.logger.record("train/actor_loss", th.stack(actor_losses).mean().item())
+        self.logger.record("train/entropy", -th.stack(log_probs).mean().item())
+        self.logger.record("train/ent_coef", th.stack(ent_coefs).mean().item())
+        self._record_logits(logits.detach())
+
+    def _record_logits(self, logits: th.Tensor) -> None:
+        """Log how well the last batch's logits matrix separates positives from negatives."""
+        batch_size = logits.shape[-1]
+        eye = th.eye(batch_size, dtype=th.bool, device=logits.device)
+        positives = logits.diagonal(dim1=1, dim2=2)
+        self.logger.record("train/binary_accuracy", ((logits > 0) == eye).float().mean().item())
+        self.logger.record(
+            "train/categorical_accuracy",
+            (logits.argmax(dim=-1) == th.arange(batch_size, device=logits.device)).float().mean().item(),
+        )
+        self.logger.record("train/logits_pos", positives.mean().item())
+        self.logger.record("train/logits_neg", logits[:, ~eye].mean().item())
+
+    def learn(
+        self: SelfContrastiveRL,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "ContrastiveRL",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfContrastiveRL:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def load_replay_buffer(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        truncate_last_traj: bool = True,
+    ) -> None:
+        """
+        Load a replay buffer saved with ``save_replay_buffer``.
+
+        :param path: Path to the pickled replay buffer
+        :param truncate_last_traj: If True, the unfinished episodes end at their last stored state
+            (use it when the env will be reset); if False, the next steps continue them (use it only
+            when the env goes on from where it was when the buffer was saved)
+        """
+        buffer = load_from_pkl(path, self.verbose)
+        if not isinstance(buffer, EpisodicGoalBuffer):
+            raise TypeError(f"{path} holds a {type(buffer).__name__}, not an EpisodicGoalBuffer saved by ContrastiveRL.")
+        if truncate_last_traj:
+            buffer.truncate_last_trajectory()
+        buffer.device = self.device
+        self.replay_buffer = buffer
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "actor", "critic"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts = ["policy", "actor.optimizer", "critic.optimizer"]
+        if self.ent_coef_optimizer is not None:
+            return [*state_dicts, "ent_coef_optimizer"], ["log_ent_coef"]
+        return state_dicts, ["ent_coef_tensor"]
+
