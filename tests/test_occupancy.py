@@ -1,0 +1,89 @@
+"""Proposition 1: on a tabular chain with a fixed policy, the critic recovers the occupancy ratio."""
+
+import numpy as np
+import torch as th
+from gymnasium.wrappers import TimeLimit
+from stable_baselines3.common.utils import ConstantSchedule
+
+from sb3_contrastive import ContrastiveRL
+from tests.goal_envs import RingEnv
+
+GAMMA, BATCH = 0.5, 256
+# 20,000 transitions leave the rarest (s, a, g) cells (ratio 0.18) with ~70 positives each, so their
+# log-ratio carries ~0.15 of sampling noise: the bounds are on the mean and the worst cell.
+MEAN_TOL, MAX_TOL = 0.15, 0.5
+
+
+def true_log_ratio(env: RingEnv) -> np.ndarray:
+    """
+    ``log p(s_t+ = g | s, a) / p(g)`` for the uniform random policy, indexed ``[direction, s, g]``
+    with the strictly-future occupancy ``(1 - gamma) sum_k gamma^(k-1) p(s_{t+k} = g | s, a)``.
+    """
+    plus, minus = env.transition_matrix(+1), env.transition_matrix(-1)
+    future = (1 - GAMMA) * np.linalg.inv(np.eye(env.n_states) - GAMMA * (plus + minus) / 2)
+    occupancy = np.stack([plus @ future, minus @ future])
+    # Uniform start and a doubly stochastic chain: every state's marginal, hence p(g), is uniform.
+    return np.log(occupancy * env.n_states)
+
+
+def learned_logits(model: ContrastiveRL, n_states: int) -> np.ndarray:
+    eye = th.eye(n_states)
+    out = np.zeros((2, n_states, n_states))
+    with th.no_grad():
+        for index, action in enumerate((0.5, -0.5)):
+            phi = model.critic.phi({"observation": eye}, th.full((n_states, 1), action))
+            psi = model.critic.psi({"desired_goal": eye})
+            out[index] = th.bmm(phi, psi.transpose(1, 2)).mean(0).numpy()
+    return out
+
+
+def train_critic(loss: str) -> tuple[ContrastiveRL, RingEnv]:
+    env = RingEnv()
+    model = ContrastiveRL(
+        "MultiInputPolicy",
+        TimeLimit(env, max_episode_steps=100),
+        learning_rate=1e-3,
+        gamma=GAMMA,
+        batch_size=BATCH,
+        learning_starts=10**9,  # every action uniform: the fixed behaviour policy whose occupancy we know
+        loss=loss,
+        policy_kwargs=dict(net_arch=[64, 64], repr_dim=16),
+        seed=0,
+        device="cpu",
+    )
+    model.learn(20_000)
+    model.train(gradient_steps=2_000, batch_size=BATCH)
+    model.lr_schedule = ConstantSchedule(1e-4)  # anneal, so that the critic settles at the optimum
+    model.train(gradient_steps=1_500, batch_size=BATCH)
+    return model, env
+
+
+def test_nce_critic_recovers_occupancy_ratio():
+    model, env = train_critic("nce")
+    # Binary NCE with one positive and B - 1 negatives per row: exp f* = ratio / (B - 1).
+    error = np.abs(learned_logits(model, env.n_states) + np.log(BATCH - 1) - true_log_ratio(env))
+    assert error.mean() < MEAN_TOL and error.max() < MAX_TOL, np.round(error, 2)
+
+
+def test_cpc_critic_recovers_occupancy_ratio_up_to_row_constant():
+    model, env = train_critic("cpc")
+    logits, truth = learned_logits(model, env.n_states), true_log_ratio(env)
+    centred = np.abs((logits - logits.mean(-1, keepdims=True)) - (truth - truth.mean(-1, keepdims=True)))
+    assert centred.mean() < MEAN_TOL and centred.max() < MAX_TOL, np.round(centred, 2)
+    # The logsumexp^2 regulariser pins the per-row constant: logsumexp over B goals ~ 0, so f ~ log ratio - log B.
+    error = np.abs(logits + np.log(BATCH) - truth)
+    assert error.mean() < MEAN_TOL and error.max() < MAX_TOL, np.round(error, 2)
+
+
+def test_tolerance_tells_the_ratio_from_other_occupancies():
+    """The bounds above reject an untrained critic and the occupancy of a wrong goal law."""
+    env = RingEnv()
+    model = ContrastiveRL("MultiInputPolicy", TimeLimit(env, 100), policy_kwargs=dict(net_arch=[64, 64], repr_dim=16), seed=0)
+    untrained = np.abs(learned_logits(model, env.n_states) + np.log(BATCH - 1) - true_log_ratio(env))
+    assert untrained.mean() > MEAN_TOL
+    # Counting the current state as its own future (k >= 0) is the classic off-by-one.
+    plus, minus = env.transition_matrix(+1), env.transition_matrix(-1)
+    resolvent = np.linalg.inv(np.eye(env.n_states) - GAMMA * (plus + minus) / 2)
+    with_current = [(1 - GAMMA) * (np.eye(env.n_states) + GAMMA * move @ resolvent) for move in (plus, minus)]
+    off_by_one = np.log(np.stack(with_current) * env.n_states)
+    assert np.abs(off_by_one - true_log_ratio(env)).mean() > MEAN_TOL
