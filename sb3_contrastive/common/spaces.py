@@ -5,13 +5,17 @@ from collections.abc import Sequence
 import numpy as np
 from gymnasium import spaces
 
+STATE_KEYS = ("observation",)
+GOAL_KEY = "desired_goal"
+ACHIEVED_GOAL_KEY = "achieved_goal"
+
 
 def check_goal_env_spaces(
     observation_space: spaces.Space,
     action_space: spaces.Space,
-    state_keys: Sequence[str],
-    goal_key: str,
-    achieved_goal_key: str,
+    state_keys: Sequence[str] = STATE_KEYS,
+    goal_key: str = GOAL_KEY,
+    achieved_goal_key: str = ACHIEVED_GOAL_KEY,
 ) -> None:
     """
     Raise a ``ValueError`` or ``TypeError`` that names the problem and its fix when the spaces cannot be used.

@@ -8,12 +8,14 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.base_class import maybe_make_env
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
 from sb3_contrastive.common.buffers import EpisodicGoalBuffer
 from sb3_contrastive.common.losses import infonce_loss, nce_loss
+from sb3_contrastive.common.spaces import check_goal_env_spaces
 from sb3_contrastive.crl.policies import ContrastivePolicy, MultiInputPolicy
 
 SelfContrastiveRL = TypeVar("SelfContrastiveRL", bound="ContrastiveRL")
@@ -92,6 +94,13 @@ class ContrastiveRL(OffPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
+        if env is not None:
+            env = maybe_make_env(env, verbose)
+            # Before SB3's own checks, so that a wrong env gets the goal-specific message.
+            key_kwargs = ("state_keys", "goal_key", "achieved_goal_key")
+            check_goal_env_spaces(
+                env.observation_space, env.action_space, **{k: v for k, v in (policy_kwargs or {}).items() if k in key_kwargs}
+            )
         super().__init__(
             policy,
             env,  # type: ignore[arg-type]
@@ -204,6 +213,8 @@ class ContrastiveRL(OffPolicyAlgorithm):
 
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
         assert self.replay_buffer is not None
+        if self.replay_buffer.n_transitions == 0:
+            return  # Goals are future states: learning waits for the first finished episode.
         self.policy.set_training_mode(True)
         optimizers = [self.actor.optimizer, self.critic.optimizer]
         if self.ent_coef_optimizer is not None:

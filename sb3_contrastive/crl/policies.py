@@ -13,7 +13,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.sac.policies import LOG_STD_MAX, Actor
 from torch import nn
 
-from sb3_contrastive.common.spaces import check_goal_env_spaces
+from sb3_contrastive.common.spaces import ACHIEVED_GOAL_KEY, GOAL_KEY, STATE_KEYS, check_goal_env_spaces
 
 
 class ContrastiveActor(Actor):
@@ -191,9 +191,9 @@ class ContrastivePolicy(BasePolicy):
         repr_dim: int = 64,
         n_critics: int = 1,
         actor_min_std: float = 1e-6,
-        state_keys: Sequence[str] = ("observation",),
-        goal_key: str = "desired_goal",
-        achieved_goal_key: str = "achieved_goal",
+        state_keys: Sequence[str] = STATE_KEYS,
+        goal_key: str = GOAL_KEY,
+        achieved_goal_key: str = ACHIEVED_GOAL_KEY,
         features_extractor_class: type[BaseFeaturesExtractor] = CombinedExtractor,
         features_extractor_kwargs: dict[str, Any] | None = None,
         normalize_images: bool = True,

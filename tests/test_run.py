@@ -1,0 +1,113 @@
+"""ContrastiveRL behaves as an SB3 off-policy algorithm: vec envs, wrappers, callbacks, loggers, seeding."""
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch as th
+from gymnasium.wrappers import TimeLimit
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+from sb3_contrastive import ContrastiveRL
+from sb3_contrastive.envs import PointReachEnv
+from tests.conftest import FAST, make_point_env
+
+
+@pytest.mark.parametrize("n_envs", [1, 2])
+def test_learn_with_dummy_vec_env(n_envs):
+    env = DummyVecEnv([make_point_env] * n_envs)
+    model = ContrastiveRL("MultiInputPolicy", env, **FAST).learn(300)
+    assert model.num_timesteps >= 300 and model._n_updates > 0
+    # Episodes of both envs interleave in the buffer; every env's column holds finished episodes.
+    assert (model.replay_buffer.episode_length.max(axis=0) == 20).all()
+
+
+def test_learn_with_subproc_vec_env():
+    env = make_vec_env(PointReachEnv, n_envs=2, vec_env_cls=SubprocVecEnv, wrapper_class=TimeLimit,
+                       wrapper_kwargs=dict(max_episode_steps=20))
+    try:
+        model = ContrastiveRL("MultiInputPolicy", env, **FAST).learn(300)
+        assert model._n_updates > 0
+    finally:
+        env.close()
+
+
+def test_learn_with_vec_normalize():
+    env = VecNormalize(DummyVecEnv([make_point_env]), norm_reward=False)
+    model = ContrastiveRL("MultiInputPolicy", env, **FAST).learn(500)
+    # The buffer keeps the original observations; samples come out normalised with the env's statistics.
+    assert np.abs(model.replay_buffer.observations["observation"]).max() <= 1.0
+    raw = model.replay_buffer.sample(2_000).observations["observation"].numpy()
+    normalised = model.replay_buffer.sample(2_000, env=env).observations["observation"].numpy()
+    assert abs(raw.std() - normalised.std()) > 0.2 and abs(normalised.mean()) < 0.2
+
+
+def test_callbacks_progress_bar_and_loggers(tmp_path):
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **FAST)
+    model.set_logger(configure(str(tmp_path / "log"), ["csv", "tensorboard"]))
+    eval_callback = EvalCallback(make_point_env(), eval_freq=200, n_eval_episodes=3, log_path=str(tmp_path / "eval"))
+    checkpoint = CheckpointCallback(save_freq=200, save_path=str(tmp_path / "ckpt"), name_prefix="crl")
+    model.learn(450, callback=[eval_callback, checkpoint], progress_bar=True, log_interval=1)
+    assert (tmp_path / "eval" / "evaluations.npz").exists()
+    assert sorted(p.name for p in (tmp_path / "ckpt").iterdir()) == ["crl_200_steps.zip", "crl_400_steps.zip"]
+    assert list((tmp_path / "log").glob("events.out.tfevents.*"))
+    logged = pd.read_csv(tmp_path / "log" / "progress.csv")
+    for name in ["train/critic_loss", "train/actor_loss", "train/binary_accuracy", "train/categorical_accuracy",
+                 "train/logits_pos", "train/logits_neg", "train/entropy", "rollout/success_rate", "eval/success_rate"]:
+        assert name in logged.columns, name
+    assert logged["train/critic_loss"].notna().any()
+
+
+def test_same_seed_same_result():
+    def run() -> list[th.Tensor]:
+        model = ContrastiveRL("MultiInputPolicy", make_point_env(), seed=3, **FAST).learn(400)
+        return [p.detach().clone() for p in model.policy.parameters()]
+
+    first, second = run(), run()
+    for a, b in zip(first, second, strict=True):
+        assert th.equal(a, b)
+    different = ContrastiveRL("MultiInputPolicy", make_point_env(), seed=4, **FAST).learn(400)
+    assert not th.equal(first[0], next(different.policy.parameters()))
+
+
+class RecordMode(BaseCallback):
+    def _on_step(self) -> bool:
+        self.modes.append((self.model.actor.training, self.model.critic.training))
+        return True
+
+    def _on_training_start(self) -> None:
+        self.modes: list[tuple[bool, bool]] = []
+
+
+def test_train_and_eval_mode():
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **FAST)
+    model.policy.set_training_mode(True)
+    assert model.actor.training and model.critic.training
+    model.policy.set_training_mode(False)
+    assert not (model.actor.training or model.critic.training)
+    callback = RecordMode()
+    model.learn(300, callback=callback)
+    assert set(callback.modes) == {(False, False)}, "the env is stepped in eval mode"
+    assert model._n_updates > 0 and model.actor.training and model.critic.training, "train() switches to train mode"
+
+
+def test_deterministic_action_is_tanh_of_mean():
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **FAST)
+    obs, _ = make_point_env().reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    tensor_obs, _ = model.policy.obs_to_tensor(obs)
+    mean, _, _ = model.actor.get_action_dist_params(model.policy.actor_input(tensor_obs, tensor_obs["desired_goal"]))
+    np.testing.assert_allclose(action, th.tanh(mean)[0].detach().numpy(), rtol=1e-5)
+    stochastic = {tuple(model.predict(obs)[0]) for _ in range(5)}
+    assert len(stochastic) == 5
+
+
+@pytest.mark.parametrize("kwargs", [dict(loss="cpc"), dict(ent_coef="auto"), dict(ent_coef=0.1, random_goal_fraction=0.5),
+                                    dict(policy_kwargs=dict(net_arch=dict(pi=[16], qf=[32, 32]), n_critics=2, repr_dim=4))])
+def test_options_train(kwargs):
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, **kwargs}).learn(300)
+    assert model._n_updates > 0
+    if kwargs.get("ent_coef") == "auto":
+        assert model.log_ent_coef is not None and model.log_ent_coef.item() != 0.0

@@ -1,0 +1,98 @@
+"""Saving and loading models, policies and replay buffers."""
+
+import numpy as np
+import pytest
+import torch as th
+from gymnasium.wrappers import TimeLimit
+from stable_baselines3 import SAC
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_contrastive import ContrastiveRL
+from sb3_contrastive.crl import ContrastivePolicy
+from sb3_contrastive.envs import PointReachEnv
+from tests.conftest import FAST, make_point_env
+
+
+def observations(n: int = 10) -> dict[str, np.ndarray]:
+    env = make_point_env()
+    obs = [env.reset(seed=seed)[0] for seed in range(n)]
+    return {key: np.stack([o[key] for o in obs]) for key in obs[0]}
+
+
+@pytest.mark.parametrize("ent_coef", [0.0, "auto"])
+def test_save_load_same_actions_without_env(tmp_path, ent_coef):
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), ent_coef=ent_coef, seed=0, **FAST).learn(300)
+    obs = observations()
+    actions, _ = model.predict(obs, deterministic=True)
+    model.save(tmp_path / "crl")
+
+    loaded = ContrastiveRL.load(tmp_path / "crl")
+    assert loaded.env is None and loaded.replay_buffer is None, "evaluating a zip allocates no buffer"
+    np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], actions, rtol=1e-6)
+    for a, b in zip(model.policy.state_dict().values(), loaded.policy.state_dict().values(), strict=True):
+        assert th.equal(a, b)
+    assert loaded.loss == model.loss and loaded.ent_coef == model.ent_coef
+    if ent_coef == "auto":
+        assert th.equal(loaded.log_ent_coef, model.log_ent_coef)
+
+
+def test_learn_after_load(tmp_path):
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **FAST).learn(300)
+    model.save(tmp_path / "crl")
+    loaded = ContrastiveRL.load(tmp_path / "crl", env=DummyVecEnv([make_point_env] * 2))
+    before = [p.detach().clone() for p in loaded.policy.parameters()]
+    loaded.learn(300, reset_num_timesteps=False)
+    assert loaded.num_timesteps >= 600 and loaded.replay_buffer.n_envs == 2
+    assert any(not th.equal(a, b) for a, b in zip(before, loaded.policy.parameters(), strict=True))
+
+
+def test_policy_save_load(tmp_path):
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **FAST).learn(200)
+    obs = observations()
+    model.policy.save(tmp_path / "policy.pth")
+    policy = ContrastivePolicy.load(tmp_path / "policy.pth")
+    np.testing.assert_allclose(policy.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0], rtol=1e-6)
+    assert policy.state_keys == ["observation"] and policy.critic.n_critics == 1
+
+
+def test_loading_another_algorithms_zip_is_a_clear_error(tmp_path):
+    SAC("MultiInputPolicy", make_point_env(), learning_starts=10, buffer_size=100).save(tmp_path / "sac")
+    with pytest.raises(TypeError, match="saved by another algorithm"):
+        ContrastiveRL.load(tmp_path / "sac")
+
+
+def test_replay_buffer_save_load_mid_episode(tmp_path):
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **FAST).learn(310)
+    episodes, partial = divmod(model.num_timesteps, 20)
+    buffer = model.replay_buffer
+    assert partial > 1 and buffer.n_transitions == episodes * 20 and buffer.current_states[0] == partial
+    model.save_replay_buffer(tmp_path / "buffer")
+
+    fresh = ContrastiveRL("MultiInputPolicy", make_point_env(), **FAST)
+    fresh.load_replay_buffer(tmp_path / "buffer")
+    # The unfinished episode ends at its last stored state instead of being glued to the next reset.
+    assert fresh.replay_buffer.n_transitions == episodes * 20 + partial - 1 and fresh.replay_buffer.current_states[0] == 0
+    np.testing.assert_array_equal(fresh.replay_buffer.observations["observation"], buffer.observations["observation"])
+    fresh.learn(200)
+    assert fresh.replay_buffer.n_transitions == episodes * 20 + partial - 1 + 10 * 20
+
+    kept = ContrastiveRL("MultiInputPolicy", make_point_env(), **FAST)
+    kept.load_replay_buffer(tmp_path / "buffer", truncate_last_traj=False)
+    assert kept.replay_buffer.current_states[0] == partial
+
+
+def test_new_learn_call_ends_the_unfinished_episode():
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **FAST).learn(310)
+    episodes, partial = divmod(model.num_timesteps, 20)
+    model.learn(8)  # reset_num_timesteps=True resets the env: the unfinished episode must not continue
+    assert model.replay_buffer.n_transitions == episodes * 20 + partial - 1
+    row = episodes * 21 + partial  # first row written after the reset (a 20-step episode takes 21 rows)
+    assert model.replay_buffer.episode_start[row, 0] == row, "the steps after the reset start a new episode"
+
+
+def test_loading_a_non_contrastive_buffer_is_a_clear_error(tmp_path):
+    sac = SAC("MultiInputPolicy", TimeLimit(PointReachEnv(), 20), learning_starts=10, buffer_size=100)
+    sac.save_replay_buffer(tmp_path / "sac_buffer")
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **FAST)
+    with pytest.raises(TypeError, match="not an EpisodicGoalBuffer"):
+        model.load_replay_buffer(tmp_path / "sac_buffer")
