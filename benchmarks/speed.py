@@ -1,0 +1,104 @@
+"""
+Speed and memory of ContrastiveRL against SB3's SAC + HerReplayBuffer, measured in one run.
+
+    python -m benchmarks.speed [--steps 4000] [--out benchmarks/results/speed.json]
+
+Both agents use the same env (FetchReach-v4), batch (256), networks ([256, 256]) and train/gradient
+frequency (16 env steps, then 16 gradient steps). Reported: env steps/s of the whole ``learn`` loop,
+gradient updates/s of ``train``, ``sample()`` calls/s of the buffer, bytes per stored transition at
+equal capacity, and the bare env's steps/s (the floor that physics sets).
+"""
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import gymnasium_robotics
+import numpy as np
+import torch as th
+from stable_baselines3 import SAC, HerReplayBuffer
+from stable_baselines3.common.base_class import BaseAlgorithm
+
+from sb3_contrastive import ContrastiveRL
+
+gym.register_envs(gymnasium_robotics)
+ENV_ID, EPISODE_STEPS = "FetchReach-v4", 50
+COMMON = dict(batch_size=256, learning_starts=1_000, train_freq=16, gradient_steps=16, buffer_size=1_000_000, seed=0, device="cpu")
+
+
+def make_agents() -> dict[str, BaseAlgorithm]:
+    her = dict(replay_buffer_class=HerReplayBuffer, replay_buffer_kwargs=dict(n_sampled_goal=4, goal_selection_strategy="future"))
+    return {
+        "ContrastiveRL": ContrastiveRL("MultiInputPolicy", gym.make(ENV_ID), policy_kwargs=dict(net_arch=[256, 256]), **COMMON),
+        "SAC+HER": SAC("MultiInputPolicy", gym.make(ENV_ID), policy_kwargs=dict(net_arch=[256, 256]), **her, **COMMON),
+    }
+
+
+def timed(function: Any, repeats: int) -> float:
+    """:return: calls per second"""
+    start = time.perf_counter()
+    for _ in range(repeats):
+        function()
+    return repeats / (time.perf_counter() - start)
+
+
+def buffer_nbytes(buffer: Any) -> int:
+    total = 0
+    for value in vars(buffer).values():
+        arrays = value.values() if isinstance(value, dict) else [value]
+        total += sum(array.nbytes for array in arrays if isinstance(array, np.ndarray))
+    return total
+
+
+def bare_env_steps_per_second(n_steps: int) -> float:
+    env = gym.make(ENV_ID)
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for _ in range(n_steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    return n_steps / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=4_000, help="timed env steps of the learn loop, after warm-up")
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/speed.json"))
+    args = parser.parse_args()
+
+    results: dict[str, dict[str, float]] = {}
+    for name, model in make_agents().items():
+        model.learn(COMMON["learning_starts"] + 2 * EPISODE_STEPS)  # fill past learning_starts; warms up torch
+        start = time.perf_counter()
+        model.learn(args.steps, reset_num_timesteps=False)
+        learn_sps = args.steps / (time.perf_counter() - start)
+        buffer = model.replay_buffer
+        transitions = buffer.buffer_size * buffer.n_envs
+        if isinstance(buffer, HerReplayBuffer):
+            bytes_per_transition = buffer_nbytes(buffer) / transitions
+        else:  # T + 1 rows hold an episode of T transitions
+            bytes_per_transition = buffer_nbytes(buffer) / (transitions * EPISODE_STEPS / (EPISODE_STEPS + 1))
+        results[name] = {
+            "learn_env_steps_per_s": learn_sps,
+            "gradient_updates_per_s": timed(lambda model=model: model.train(gradient_steps=16, batch_size=256), 25) * 16,
+            "buffer_samples_per_s": timed(lambda buffer=buffer: buffer.sample(256), 500),
+            "bytes_per_transition": bytes_per_transition,
+        }
+    results["ratios (ContrastiveRL / SAC+HER)"] = {
+        key: results["ContrastiveRL"][key] / results["SAC+HER"][key] for key in results["ContrastiveRL"]
+    }
+    results["bare env"] = {"env_steps_per_s": bare_env_steps_per_second(5_000)}
+    results["machine"] = {"platform": platform.platform(), "cpus": th.get_num_threads(), "torch": th.__version__}  # type: ignore[dict-item]
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=2))
+    for name, row in results.items():
+        print(name, {key: round(value, 3) if isinstance(value, float) else value for key, value in row.items()})
+
+
+if __name__ == "__main__":
+    main()
