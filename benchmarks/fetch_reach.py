@@ -1,7 +1,7 @@
 """
 Train ContrastiveRL on FetchReach-v4 with the shipped hyperparameters, evaluate, save, plot.
 
-    python benchmarks/fetch_reach.py [--seed 0] [--steps N] [--out benchmarks/results/fetch_reach]
+    python -m benchmarks.fetch_reach [--seed 0] [--steps N] [--out benchmarks/results/fetch_reach/seed_0]
 
 Writes ``crl_fetchreach.zip``, ``curve.png`` (deterministic success over training) and ``summary.json``
 into ``--out`` and prints the final success rate over 50 deterministic episodes.
@@ -35,11 +35,12 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=None, help="env steps (default: the yaml's n_timesteps)")
     parser.add_argument("--eval-freq", type=int, default=2_500)
     parser.add_argument("--eval-episodes", type=int, default=50)
-    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/fetch_reach"))
+    parser.add_argument("--out", type=Path, default=None, help="default: benchmarks/results/fetch_reach/seed_<seed>")
     args = parser.parse_args()
 
     n_timesteps, hyperparams = load_hyperparams(ENV_ID)
     steps = args.steps or n_timesteps
+    args.out = args.out or Path(f"benchmarks/results/fetch_reach/seed_{args.seed}")
     args.out.mkdir(parents=True, exist_ok=True)
     model = ContrastiveRL("MultiInputPolicy", Monitor(gym.make(ENV_ID)), seed=args.seed, verbose=0, **hyperparams)
     eval_env = Monitor(gym.make(ENV_ID))

@@ -71,12 +71,22 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/speed.json"))
     args = parser.parse_args()
 
-    results: dict[str, dict[str, float]] = {}
-    for name, model in make_agents().items():
+    agents = make_agents()
+    for model in agents.values():
         model.learn(COMMON["learning_starts"] + 2 * EPISODE_STEPS)  # fill past learning_starts; warms up torch
-        start = time.perf_counter()
-        model.learn(args.steps, reset_num_timesteps=False)
-        learn_sps = args.steps / (time.perf_counter() - start)
+    # Alternate the agents in short rounds, so that a slower phase of a shared machine hits both alike.
+    rounds = 4
+    seconds = dict.fromkeys(agents, 0.0)
+    updates_per_s: dict[str, list[float]] = {name: [] for name in agents}
+    for _ in range(rounds):
+        for name, model in agents.items():
+            start = time.perf_counter()
+            model.learn(args.steps // rounds, reset_num_timesteps=False)
+            seconds[name] += time.perf_counter() - start
+            updates_per_s[name].append(16 * timed(lambda model=model: model.train(gradient_steps=16, batch_size=256), 8))
+
+    results: dict[str, dict[str, float]] = {}
+    for name, model in agents.items():
         buffer = model.replay_buffer
         transitions = buffer.buffer_size * buffer.n_envs
         if isinstance(buffer, HerReplayBuffer):
@@ -84,8 +94,8 @@ def main() -> None:
         else:  # T + 1 rows hold an episode of T transitions
             bytes_per_transition = buffer_nbytes(buffer) / (transitions * EPISODE_STEPS / (EPISODE_STEPS + 1))
         results[name] = {
-            "learn_env_steps_per_s": learn_sps,
-            "gradient_updates_per_s": timed(lambda model=model: model.train(gradient_steps=16, batch_size=256), 25) * 16,
+            "learn_env_steps_per_s": rounds * (args.steps // rounds) / seconds[name],
+            "gradient_updates_per_s": float(np.median(updates_per_s[name])),
             "buffer_samples_per_s": timed(lambda buffer=buffer: buffer.sample(256), 500),
             "bytes_per_transition": bytes_per_transition,
         }

@@ -1,7 +1,11 @@
+import os
+
 import pytest
 from gymnasium.wrappers import TimeLimit
 
 from sb3_contrastive.envs import PointReachEnv
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering, before any MuJoCo import
 
 # Small, fast settings shared by the behaviour tests (the defaults are the paper's, sized for 1M steps).
 FAST = dict(

@@ -1,11 +1,38 @@
-# ContrastiveRL hyperparameters, in rl-baselines3-zoo format.
-# Defaults of the algorithm are the paper's Table 2 (batch 256, lr 3e-4, gamma 0.99, buffer 1e6,
-# train-collect interval 16 with 16 gradient steps, repr_dim 64, hidden (256, 256), actor min std 1e-6,
-# no entropy term for state-based tasks, random goals for the actor). Entries only list what differs.
+# ContrastiveRL hyperparameters, in rl-baselines3-zoo format:
+#   python -m sb3_contrastive.zoo train --algo contrastive_rl --env FetchReach-v4 -conf zoo_hyperparams/contrastive_rl.yml
+# Unlisted arguments keep the algorithm's defaults, which are the paper's Table 2 (state-based, online):
+# batch 256, lr 3e-4, gamma 0.99, buffer 1e6, 10,000 random-action steps, train-collect interval 16
+# with 16 gradient steps, repr_dim 64, hidden (256, 256), actor min std 1e-6, no entropy term,
+# random goals for the actor.
+# monitor_kwargs puts is_success in monitor.csv (rl_zoo3 only does so by itself for the old gym robotics).
 
 FetchReach-v4:
   n_timesteps: !!float 3e4
   policy: 'MultiInputPolicy'
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
   # 10,000 random steps (Table 2) would spend a third of this budget on a task that random
   # exploration already covers: the arm learns from its first episodes.
   learning_starts: 1000
+
+FetchPush-v4:
+  n_timesteps: !!float 1e6
+  policy: 'MultiInputPolicy'
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
+
+FetchSlide-v4:
+  n_timesteps: !!float 1e6
+  policy: 'MultiInputPolicy'
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
+
+FetchPickAndPlace-v4:
+  n_timesteps: !!float 1e6
+  policy: 'MultiInputPolicy'
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
+
+sb3_contrastive/PointReach-v0:
+  n_timesteps: !!float 2e4
+  policy: 'MultiInputPolicy'
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
+  learning_starts: 1000
+  batch_size: 128
+  policy_kwargs: "dict(net_arch=[64, 64], repr_dim=16)"

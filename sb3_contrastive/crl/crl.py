@@ -9,6 +9,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.base_class import maybe_make_env
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
@@ -152,7 +153,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
         self.actor = self.policy.actor
         self.critic = self.policy.critic
         self._convert_train_freq()
-        # The buffer is built lazily (see `_setup_learn`): evaluating a loaded model allocates none.
+        # Without an env (e.g. `load` for evaluation) no buffer is allocated; `_setup_learn` builds it when needed.
         if self.env is not None:
             self._setup_replay_buffer()
 
@@ -197,7 +198,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         tb_log_name: str = "run",
         progress_bar: bool = False,
-    ) -> tuple[int, Any]:
+    ) -> tuple[int, BaseCallback]:
         if self.replay_buffer is None:
             self._setup_replay_buffer()
         elif reset_num_timesteps or self._last_obs is None:

@@ -1,0 +1,3 @@
+from sb3_contrastive.zoo.cli import main
+
+main()

@@ -1,0 +1,48 @@
+"""Optuna hyperparameter sampler of ContrastiveRL for rl_zoo3's ``-optimize``."""
+
+from typing import Any
+
+import optuna
+
+NET_ARCH = {"small": [64, 64], "medium": [256, 256], "big": [512, 512]}
+
+
+def convert_contrastive_rl_params(params: dict[str, Any]) -> dict[str, Any]:
+    """
+    Turn the sampled values of a trial (``trial.params``) into ContrastiveRL keyword arguments.
+
+    :param params: Sampled values, as ``sample_contrastive_rl_params`` names them
+    :return: The constructor's keyword arguments
+    """
+    params = dict(params)
+    policy_kwargs = {"net_arch": NET_ARCH[params.pop("net_arch")], "repr_dim": 2 ** params.pop("repr_dim_pow")}
+    return {
+        **params,
+        "gamma": 1 - params.pop("one_minus_gamma"),
+        "batch_size": 2 ** params.pop("batch_size_pow"),
+        "policy_kwargs": policy_kwargs,
+    }
+
+
+def sample_contrastive_rl_params(
+    trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict[str, Any]
+) -> dict[str, Any]:
+    """
+    Sample ContrastiveRL hyperparameters around the paper's Table 2.
+
+    :param trial: The optuna trial
+    :param n_actions: Action dimension (unused)
+    :param n_envs: Number of envs (unused)
+    :param additional_args: rl_zoo3's extra arguments (unused: no HER buffer)
+    :return: ContrastiveRL keyword arguments
+    """
+    params = {
+        "learning_rate": trial.suggest_float("learning_rate", 3e-5, 3e-3, log=True),
+        "one_minus_gamma": trial.suggest_float("one_minus_gamma", 0.003, 0.1, log=True),
+        "batch_size_pow": trial.suggest_int("batch_size_pow", 6, 10),
+        "repr_dim_pow": trial.suggest_int("repr_dim_pow", 3, 7),
+        "net_arch": trial.suggest_categorical("net_arch", list(NET_ARCH)),
+        "loss": trial.suggest_categorical("loss", ["nce", "cpc"]),
+        "random_goal_fraction": trial.suggest_float("random_goal_fraction", 0.0, 1.0),
+    }
+    return convert_contrastive_rl_params(params)

@@ -1,0 +1,80 @@
+"""rl_zoo3 through our entry point: every yaml entry trains; train, enjoy and a 2-worker optuna study run for real."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import optuna
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+CONF = ROOT / "zoo_hyperparams" / "contrastive_rl.yml"
+# Keep runs to seconds: these override the yaml through rl_zoo3's own -params.
+QUICK = ["-params", "learning_starts:60", "buffer_size:5000", "batch_size:32", "gradient_steps:2"]
+
+
+def zoo(*arguments: str, cwd: Path) -> subprocess.CompletedProcess:
+    result = subprocess.run([sys.executable, "-m", "sb3_contrastive.zoo", *arguments], cwd=cwd, capture_output=True, text=True,
+                            timeout=600)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return result
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", list(yaml.safe_load(CONF.read_text())))
+def test_every_yaml_entry_trains(tmp_path, env_id):
+    zoo("train", "--algo", "contrastive_rl", "--env", env_id, "-conf", str(CONF), "-n", "150", "-f", "logs", "--seed", "0",
+        *QUICK, cwd=tmp_path)
+    run = tmp_path / "logs" / "contrastive_rl" / f"{env_id.replace('/', '-')}_1"
+    assert (run / f"{env_id.replace('/', '-')}.zip").exists() or list(run.glob("*.zip")), sorted(run.iterdir())
+
+
+@pytest.mark.slow
+def test_yaml_strings_naming_our_classes_resolve(tmp_path):
+    conf = tmp_path / "custom.yml"
+    conf.write_text(yaml.safe_dump({"sb3_contrastive/PointReach-v0": {
+        "n_timesteps": 150, "policy": "MultiInputPolicy",
+        "replay_buffer_class": "sb3_contrastive.EpisodicGoalBuffer",
+        "policy_kwargs": "dict(net_arch=[16], features_extractor_class=sb3_contrastive.crl.policies.CombinedExtractor)"}}))
+    zoo("train", "--algo", "contrastive_rl", "--env", "sb3_contrastive/PointReach-v0", "-conf", str(conf), "-f", "logs",
+        *QUICK, cwd=tmp_path)
+
+
+@pytest.mark.slow
+def test_train_enjoy_and_parallel_optimize(tmp_path):
+    env_id = "sb3_contrastive/PointReach-v0"
+    zoo("train", "--algo", "contrastive_rl", "--env", env_id, "-conf", str(CONF), "-n", "400", "-f", "logs", "--seed", "1",
+        "--eval-freq", "200", "--eval-episodes", "3", "--save-freq", "200", "--tensorboard-log", "tb", *QUICK, cwd=tmp_path)
+    run = next((tmp_path / "logs" / "contrastive_rl").iterdir())
+    assert (run / "evaluations.npz").exists() and list(run.glob("rl_model_*_steps.zip")) and (tmp_path / "tb").exists()
+
+    # A fresh process loads the zip with no env for a buffer and reports the success rate.
+    enjoyed = zoo("enjoy", "--algo", "contrastive_rl", "--env", env_id, "-f", "logs", "--exp-id", "0", "-n", "60",
+                  "--no-render", "--deterministic", cwd=tmp_path)
+    assert "Success rate" in enjoyed.stdout
+
+    # Two workers on one optuna journal file share a study.
+    storage = tmp_path / "study.log"
+    command = [sys.executable, "-m", "sb3_contrastive.zoo", "train", "--algo", "contrastive_rl", "--env", env_id,
+               "-conf", str(CONF), "-optimize", "--n-trials", "1", "--n-jobs", "1", "--storage", str(storage),
+               "--study-name", "crl", "--sampler", "random", "--pruner", "none", "-n", "300", "--n-evaluations", "1",
+               "--eval-episodes", "2", "-f", "opt_logs", "--no-optim-plots", *QUICK]
+    workers = [subprocess.Popen([*command, "--seed", str(seed)], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True) for seed in (10, 11)]
+    outputs = [worker.communicate(timeout=600)[0] for worker in workers]
+    assert all(worker.returncode == 0 for worker in workers), outputs[0][-2000:] + outputs[1][-2000:]
+    study = optuna.load_study(study_name="crl", storage=optuna.storages.JournalStorage(
+        optuna.storages.journal.JournalFileBackend(str(storage))))
+    trials = study.get_trials(states=[optuna.trial.TrialState.COMPLETE])
+    assert len(trials) == 2 and trials[0].params != trials[1].params
+
+
+@pytest.mark.slow
+def test_record_video_of_fetch_reach(tmp_path):
+    zoo("train", "--algo", "contrastive_rl", "--env", "FetchReach-v4", "-conf", str(CONF), "-n", "120", "-f", "logs", *QUICK,
+        cwd=tmp_path)
+    zoo("record_video", "--algo", "contrastive_rl", "--env", "FetchReach-v4", "-f", "logs", "--exp-id", "0", "-n", "60",
+        "-o", "videos", "--deterministic", cwd=tmp_path)
+    videos = list((tmp_path / "videos").glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 1000
