@@ -4,7 +4,6 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from stable_baselines3.common.utils import LinearSchedule
 
 ZOO_FILE = Path(__file__).resolve().parents[1] / "zoo_hyperparams" / "contrastive_rl.yml"
 # Keys of the rl-zoo format that are not arguments of the algorithm.
@@ -19,7 +18,4 @@ def load_hyperparams(env_id: str) -> tuple[int, dict[str, Any]]:
     entry = dict(yaml.safe_load(ZOO_FILE.read_text())[env_id])
     if isinstance(entry.get("policy_kwargs"), str):
         entry["policy_kwargs"] = eval(entry["policy_kwargs"])  # rl-zoo's convention for yaml policy_kwargs
-    if isinstance(entry.get("learning_rate"), str) and entry["learning_rate"].startswith("lin_"):
-        # rl-zoo's "lin_<value>": decays linearly from <value> to 0 over training.
-        entry["learning_rate"] = LinearSchedule(float(entry["learning_rate"][4:]), 0.0, 1.0)
     return int(entry["n_timesteps"]), {key: value for key, value in entry.items() if key not in ZOO_ONLY}

@@ -13,6 +13,10 @@ FetchReach-v4:
   # 10,000 random steps (Table 2) would spend a third of this budget on a task that random
   # exploration already covers: the arm learns from its first episodes.
   learning_starts: 1000
+  # With alpha = 0 (Table 2, state tasks) the actor's std collapses and success swung between
+  # 0.76 and 1.0 late in training (seeds 0-2, benchmarks/RESULTS.md); a learned alpha
+  # (target entropy -dim(a)) kept it at 1.0 on the worst seed.
+  ent_coef: 'auto'
 
 FetchPush-v4:
   n_timesteps: !!float 1e6
