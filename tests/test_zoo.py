@@ -78,3 +78,15 @@ def test_record_video_of_fetch_reach(tmp_path):
         "-o", "videos", "--deterministic", cwd=tmp_path)
     videos = list((tmp_path / "videos").glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 1000
+
+
+def test_sampler_gives_constructor_arguments():
+    from sb3_contrastive import ContrastiveRL
+    from sb3_contrastive.zoo.samplers import sample_contrastive_rl_params
+    from tests.conftest import make_point_env
+
+    trial = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0)).ask()
+    params = sample_contrastive_rl_params(trial, n_actions=2, n_envs=1, additional_args={})
+    assert 0.9 <= params["gamma"] < 1 and params["batch_size"] in (64, 128, 256, 512, 1024)
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **params)
+    assert model.policy.repr_dim == params["policy_kwargs"]["repr_dim"]

@@ -15,13 +15,12 @@ def convert_contrastive_rl_params(params: dict[str, Any]) -> dict[str, Any]:
     :return: The constructor's keyword arguments
     """
     params = dict(params)
-    policy_kwargs = {"net_arch": NET_ARCH[params.pop("net_arch")], "repr_dim": 2 ** params.pop("repr_dim_pow")}
-    return {
-        **params,
+    converted = {
         "gamma": 1 - params.pop("one_minus_gamma"),
         "batch_size": 2 ** params.pop("batch_size_pow"),
-        "policy_kwargs": policy_kwargs,
+        "policy_kwargs": {"net_arch": NET_ARCH[params.pop("net_arch")], "repr_dim": 2 ** params.pop("repr_dim_pow")},
     }
+    return {**params, **converted}
 
 
 def sample_contrastive_rl_params(
