@@ -45,7 +45,7 @@ def test_yaml_strings_naming_our_classes_resolve(tmp_path):
 def test_train_enjoy_and_parallel_optimize(tmp_path):
     env_id = "sb3_contrastive/PointReach-v0"
     zoo("train", "--algo", "contrastive_rl", "--env", env_id, "-conf", str(CONF), "-n", "400", "-f", "logs", "--seed", "1",
-        "--eval-freq", "200", "--eval-episodes", "3", "--save-freq", "200", "--tensorboard-log", "tb", *QUICK, cwd=tmp_path)
+        "--eval-freq", "200", "--eval-episodes", "3", "--save-freq", "200", "--tensorboard-log", "tb", "-P", *QUICK, cwd=tmp_path)
     run = next((tmp_path / "logs" / "contrastive_rl").iterdir())
     assert (run / "evaluations.npz").exists() and list(run.glob("rl_model_*_steps.zip")) and (tmp_path / "tb").exists()
 
