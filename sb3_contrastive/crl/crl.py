@@ -229,7 +229,8 @@ class ContrastiveRL(OffPolicyAlgorithm):
             goals = {self.policy.goal_key: data.goals}
 
             # Critic: B x B logits, positives on the diagonal, the other rows' goals as negatives.
-            phi = self.critic.phi(data.observations, data.actions)
+            state_features = self.critic.state_features(data.observations)
+            phi = self.critic.phi_from_features(state_features, data.actions)
             psi = self.critic.psi(goals)
             logits = th.bmm(phi, psi.transpose(1, 2))
             if self.loss == "nce":
@@ -244,7 +245,9 @@ class ContrastiveRL(OffPolicyAlgorithm):
                 actor_goals = th.where(use_random.unsqueeze(1), actor_goals, data.goals)
                 actor_psi = th.where(use_random.unsqueeze(1), actor_psi, psi.detach())
             actions_pi, log_prob = self.actor.action_log_prob(self.policy.actor_input(data.observations, actor_goals))
-            q_pi = (self.critic.phi(data.observations, actions_pi) * actor_psi).sum(-1).min(dim=0).values
+            # The state encoder is shared with the critic pass; the actor's loss must not train it.
+            phi_pi = self.critic.phi_from_features(state_features.detach(), actions_pi)
+            q_pi = (phi_pi * actor_psi).sum(-1).min(dim=0).values
 
             ent_coef = self.ent_coef_tensor if self.log_ent_coef is None else th.exp(self.log_ent_coef.detach())
             actor_loss = (ent_coef * log_prob - q_pi).mean()

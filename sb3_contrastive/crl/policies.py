@@ -115,14 +115,29 @@ class ContrastiveCritic(BaseModel):
             for _ in range(n_critics)
         )
 
+    def state_features(self, obs: PyTorchObs) -> th.Tensor:
+        """
+        :param obs: State observations (the keys of ``observation_space``)
+        :return: The state's features, input of ``phi`` with the action
+        """
+        return self.extract_features(obs, self.phi_extractor)
+
+    def phi_from_features(self, state_features: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """
+        :param state_features: Output of ``state_features``, which several action batches can share
+        :param actions: Actions scaled to [-1, 1]
+        :return: ``(n_critics, B, repr_dim)`` state-action representations
+        """
+        inputs = th.cat([state_features, actions], dim=1)
+        return th.stack([head(inputs) for head in self.phi_heads])
+
     def phi(self, obs: PyTorchObs, actions: th.Tensor) -> th.Tensor:
         """
         :param obs: State observations (the keys of ``observation_space``)
         :param actions: Actions scaled to [-1, 1]
         :return: ``(n_critics, B, repr_dim)`` state-action representations
         """
-        features = th.cat([self.extract_features(obs, self.phi_extractor), actions], dim=1)
-        return th.stack([head(features) for head in self.phi_heads])
+        return self.phi_from_features(self.state_features(obs), actions)
 
     def psi(self, goals: PyTorchObs) -> th.Tensor:
         """
