@@ -33,7 +33,7 @@ def learned_logits(model: ContrastiveRL, n_states: int) -> np.ndarray:
         for index, action in enumerate((0.5, -0.5)):
             phi = model.critic.phi({"observation": eye}, th.full((n_states, 1), action))
             psi = model.critic.psi({"desired_goal": eye})
-            out[index] = th.bmm(phi, psi.transpose(1, 2)).mean(0).numpy()
+            out[index] = model.critic.logits(phi, psi).mean(0).numpy()
     return out
 
 

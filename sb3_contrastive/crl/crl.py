@@ -232,7 +232,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
             state_features = self.critic.state_features(data.observations)
             phi = self.critic.phi_from_features(state_features, data.actions)
             psi = self.critic.psi(goals)
-            logits = th.bmm(phi, psi.transpose(1, 2))
+            logits = self.critic.logits(phi, psi)
             if self.loss == "nce":
                 critic_loss = nce_loss(logits)
             else:
@@ -247,7 +247,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
             actions_pi, log_prob = self.actor.action_log_prob(self.policy.actor_input(data.observations, actor_goals))
             # The state encoder is shared with the critic pass; the actor's loss must not train it.
             phi_pi = self.critic.phi_from_features(state_features.detach(), actions_pi)
-            q_pi = (phi_pi * actor_psi).sum(-1).min(dim=0).values
+            q_pi = self.critic.logits(phi_pi, actor_psi, pairwise=False).min(dim=0).values
 
             ent_coef = self.ent_coef_tensor if self.log_ent_coef is None else th.exp(self.log_ent_coef.detach())
             actor_loss = (ent_coef * log_prob - q_pi).mean()

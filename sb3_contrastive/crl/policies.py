@@ -13,6 +13,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.sac.policies import LOG_STD_MAX, Actor
 from torch import nn
 
+from sb3_contrastive.common.energies import ENERGIES, energy
 from sb3_contrastive.common.spaces import ACHIEVED_GOAL_KEY, GOAL_KEY, STATE_KEYS, check_goal_env_spaces
 
 
@@ -79,6 +80,9 @@ class ContrastiveCritic(BaseModel):
     :param features_extractor_kwargs: Its keyword arguments
     :param activation_fn: Activation function
     :param n_critics: Number of critics (2 for twin critics)
+    :param energy: How representations make a logit: ``"dot"`` (the paper), ``"l2"``, ``"l2_squared"``
+        or ``"cosine"`` (with a learned temperature, initialised at ``initial_temperature``)
+    :param initial_temperature: Starting temperature of the ``"cosine"`` energy
     :param normalize_images: Whether to divide image observations by 255
     """
 
@@ -93,8 +97,12 @@ class ContrastiveCritic(BaseModel):
         features_extractor_kwargs: dict[str, Any] | None = None,
         activation_fn: type[nn.Module] = nn.ReLU,
         n_critics: int = 1,
+        energy: str = "dot",
+        initial_temperature: float = 0.1,
         normalize_images: bool = True,
     ):
+        if energy not in ENERGIES:
+            raise ValueError(f"Unknown energy {energy!r}: choose one of {ENERGIES}.")
         super().__init__(
             observation_space,
             action_space,
@@ -104,6 +112,10 @@ class ContrastiveCritic(BaseModel):
         )
         self.goal_space = goal_space
         self.n_critics = n_critics
+        self.energy = energy
+        self.initial_temperature = initial_temperature
+        # A parameter of the critic, so that its optimiser trains it and its state dict saves it.
+        self.log_temperature = nn.Parameter(th.tensor(float(np.log(initial_temperature)))) if energy == "cosine" else None
         self.phi_extractor = self.make_features_extractor()
         self.psi_extractor = features_extractor_class(goal_space, **self.features_extractor_kwargs)
         phi_input_dim = self.phi_extractor.features_dim + get_action_dim(action_space)
@@ -147,17 +159,28 @@ class ContrastiveCritic(BaseModel):
         features = self.psi_extractor(preprocess_obs(goals, self.goal_space, normalize_images=self.normalize_images))
         return th.stack([head(features) for head in self.psi_heads])
 
+    def logits(self, phi: th.Tensor, psi: th.Tensor, pairwise: bool = True) -> th.Tensor:
+        """
+        :param phi: ``(n_critics, B, repr_dim)`` state-action representations
+        :param psi: ``(n_critics, B, repr_dim)`` goal representations
+        :param pairwise: If True, all ``B x B`` pairs; else row ``i`` with goal ``i`` only
+        :return: ``(n_critics, B, B)`` logits ``L[n, i, j] = f_n(s_i, a_i, g_j)``, or their ``(n_critics, B)`` diagonal
+        """
+        return energy(phi, psi, self.energy, self.log_temperature, pairwise=pairwise)
+
     def forward(self, obs: PyTorchObs, actions: th.Tensor, goals: PyTorchObs) -> th.Tensor:
         """
-        :return: ``(n_critics, B, B)`` logits ``L[n, i, j] = phi_n(s_i, a_i) . psi_n(g_j)``
+        :return: ``(n_critics, B, B)`` logits ``L[n, i, j] = f_n(s_i, a_i, g_j)``
         """
-        return th.bmm(self.phi(obs, actions), self.psi(goals).transpose(1, 2))
+        return self.logits(self.phi(obs, actions), self.psi(goals))
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(
             goal_space=self.goal_space,
             n_critics=self.n_critics,
+            energy=self.energy,
+            initial_temperature=self.initial_temperature,
             features_extractor_class=self.features_extractor_class,
             features_extractor_kwargs=self.features_extractor_kwargs,
         )
@@ -180,6 +203,9 @@ class ContrastivePolicy(BasePolicy):
     :param activation_fn: Activation function
     :param repr_dim: Size of the representations ``phi(s, a)`` and ``psi(g)``
     :param n_critics: Number of critics (2 for twin critics, the actor then uses their minimum)
+    :param energy: Critic energy: ``"dot"`` (the paper), ``"l2"``, ``"l2_squared"`` or ``"cosine"``
+        (cosine similarity over a learned temperature)
+    :param initial_temperature: Starting temperature of the ``"cosine"`` energy
     :param actor_min_std: Smallest standard deviation of the actor's Gaussian
     :param state_keys: Observation keys of the state ``s``
     :param goal_key: Observation key of the commanded goal
@@ -205,6 +231,8 @@ class ContrastivePolicy(BasePolicy):
         activation_fn: type[nn.Module] = nn.ReLU,
         repr_dim: int = 64,
         n_critics: int = 1,
+        energy: str = "dot",
+        initial_temperature: float = 0.1,
         actor_min_std: float = 1e-6,
         state_keys: Sequence[str] = STATE_KEYS,
         goal_key: str = GOAL_KEY,
@@ -232,6 +260,8 @@ class ContrastivePolicy(BasePolicy):
         self.activation_fn = activation_fn
         self.repr_dim = repr_dim
         self.n_critics = n_critics
+        self.energy = energy
+        self.initial_temperature = initial_temperature
         self.actor_min_std = actor_min_std
         self.state_keys = list(state_keys)
         self.goal_key = goal_key
@@ -264,6 +294,8 @@ class ContrastivePolicy(BasePolicy):
             features_extractor_kwargs=self.features_extractor_kwargs,
             activation_fn=self.activation_fn,
             n_critics=self.n_critics,
+            energy=self.energy,
+            initial_temperature=self.initial_temperature,
             normalize_images=self.normalize_images,
         )
         self.actor.optimizer = self.optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
@@ -291,6 +323,8 @@ class ContrastivePolicy(BasePolicy):
             activation_fn=self.activation_fn,
             repr_dim=self.repr_dim,
             n_critics=self.n_critics,
+            energy=self.energy,
+            initial_temperature=self.initial_temperature,
             actor_min_std=self.actor_min_std,
             state_keys=self.state_keys,
             goal_key=self.goal_key,
