@@ -32,6 +32,15 @@ def test_infonce_loss_is_softmax_cross_entropy_plus_logsumexp_penalty():
     assert math.isclose(infonce_loss(LOGITS, 0.01).item(), cross_entropy + 0.01 * penalty, rel_tol=1e-6)
 
 
+def test_backward_and_symmetric_infonce():
+    # Backward: softmax down each column (over state-actions), the diagonal still the label.
+    lse = [math.log(math.exp(1.0) + math.exp(0.5)), math.log(math.exp(-2.0) + math.exp(3.0))]
+    backward = ((lse[0] - 1.0) + (lse[1] - 3.0)) / 2 + 0.01 * (lse[0] ** 2 + lse[1] ** 2) / 2
+    assert math.isclose(infonce_loss(LOGITS, 0.01, "backward").item(), backward, rel_tol=1e-6)
+    symmetric = (infonce_loss(LOGITS, 0.01).item() + backward) / 2
+    assert math.isclose(infonce_loss(LOGITS, 0.01, "symmetric").item(), symmetric, rel_tol=1e-6)
+
+
 def test_losses_fall_as_positives_separate_from_negatives():
     sharp = th.tensor([[[5.0, -5.0], [-5.0, 5.0]]])
     assert nce_loss(sharp) < nce_loss(th.zeros(1, 2, 2))

@@ -75,6 +75,14 @@ def test_cpc_critic_recovers_occupancy_ratio_up_to_row_constant():
     assert error.mean() < MEAN_TOL and error.max() < MAX_TOL, np.round(error, 2)
 
 
+def test_backward_cpc_critic_recovers_occupancy_ratio_up_to_goal_constant():
+    # Softmax over state-actions: f* = log p(s, a | g) / p(s, a) + c(g) = log ratio + c(g).
+    model, env = train_critic("cpc_backward")
+    logits, truth = learned_logits(model, env.n_states), true_log_ratio(env)
+    centred = np.abs((logits - logits.mean((0, 1), keepdims=True)) - (truth - truth.mean((0, 1), keepdims=True)))
+    assert centred.mean() < MEAN_TOL and centred.max() < MAX_TOL, np.round(centred, 2)
+
+
 def test_tolerance_tells_the_ratio_from_other_occupancies():
     """The bounds above reject an untrained critic and the occupancy of a wrong goal law."""
     env = RingEnv()

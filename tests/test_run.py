@@ -104,7 +104,7 @@ def test_deterministic_action_is_tanh_of_mean():
     assert len(stochastic) == 5
 
 
-@pytest.mark.parametrize("kwargs", [dict(loss="cpc"), dict(ent_coef="auto"), dict(ent_coef=0.1, random_goal_fraction=0.5),
+@pytest.mark.parametrize("kwargs", [dict(loss="cpc"), dict(loss="cpc_symmetric", logsumexp_coef=0.1), dict(ent_coef="auto"), dict(ent_coef=0.1, random_goal_fraction=0.5),
                                     dict(policy_kwargs=dict(net_arch=dict(pi=[16], qf=[32, 32]), n_critics=2, repr_dim=4))])
 def test_options_train(kwargs):
     model = ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, **kwargs}).learn(300)

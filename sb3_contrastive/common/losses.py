@@ -23,15 +23,26 @@ def nce_loss(logits: th.Tensor) -> th.Tensor:
     return F.binary_cross_entropy_with_logits(logits, labels)
 
 
-def infonce_loss(logits: th.Tensor, logsumexp_coef: float = 1e-2) -> th.Tensor:
+# The InfoNCE forms: softmax over the goals of each row (forward, the paper's CPC), over the
+# state-actions of each column (backward), or the mean of both (symmetric).
+INFONCE_DIRECTIONS = {"cpc": "forward", "cpc_backward": "backward", "cpc_symmetric": "symmetric"}
+
+
+def infonce_loss(logits: th.Tensor, logsumexp_coef: float = 1e-2, direction: str = "forward") -> th.Tensor:
     """
-    Contrastive RL (CPC), appendix C: row-wise softmax cross-entropy with the diagonal as the label,
-    plus ``logsumexp_coef * logsumexp(L, axis=1)^2``, which pins the free per-row constant ``c(s, a)``.
+    Contrastive RL (CPC), appendix C: softmax cross-entropy with the diagonal as the label, plus
+    ``logsumexp_coef * logsumexp^2`` over the same axis, which pins the free constant of that form
+    (``c(s, a)`` forward, ``c(g)`` backward).
 
     :param logits: ``(n_critics, B, B)`` logits matrix
     :param logsumexp_coef: Coefficient of the logsumexp regulariser (1e-2 in the paper)
-    :return: The mean loss over critics and rows
+    :param direction: ``"forward"`` (softmax over goals), ``"backward"`` (over state-actions) or ``"symmetric"``
+    :return: The mean loss over critics and rows (or columns)
     """
+    if direction == "backward":
+        return infonce_loss(logits.transpose(1, 2), logsumexp_coef)
+    if direction == "symmetric":
+        return (infonce_loss(logits, logsumexp_coef) + infonce_loss(logits, logsumexp_coef, "backward")) / 2
     n_critics, batch_size, _ = logits.shape
     labels = th.arange(batch_size, device=logits.device).repeat(n_critics)
     flat = logits.reshape(n_critics * batch_size, batch_size)

@@ -15,13 +15,13 @@ from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
 from sb3_contrastive.common.buffers import EpisodicGoalBuffer
-from sb3_contrastive.common.losses import infonce_loss, nce_loss
+from sb3_contrastive.common.losses import INFONCE_DIRECTIONS, infonce_loss, nce_loss
 from sb3_contrastive.common.spaces import check_goal_env_spaces
 from sb3_contrastive.crl.policies import ContrastivePolicy, MultiInputPolicy
 
 SelfContrastiveRL = TypeVar("SelfContrastiveRL", bound="ContrastiveRL")
 
-CRITIC_LOSSES = ("nce", "cpc")
+CRITIC_LOSSES = ("nce", *INFONCE_DIRECTIONS)
 
 
 class ContrastiveRL(OffPolicyAlgorithm):
@@ -46,8 +46,10 @@ class ContrastiveRL(OffPolicyAlgorithm):
     :param train_freq: Collect this many steps per env between two training phases
         (or a tuple of frequency and unit, like ``(16, "step")``)
     :param gradient_steps: Gradient steps of each training phase (-1: as many as env steps collected)
-    :param loss: Critic objective: ``"nce"`` (binary NCE, the paper's default) or ``"cpc"`` (InfoNCE)
-    :param logsumexp_coef: Coefficient of the ``logsumexp^2`` regulariser of the ``"cpc"`` loss
+    :param loss: Critic objective: ``"nce"`` (binary NCE, the paper's default), ``"cpc"`` (InfoNCE over
+        the goals of each row, appendix C), ``"cpc_backward"`` (InfoNCE over the state-actions of each
+        goal) or ``"cpc_symmetric"`` (the mean of both)
+    :param logsumexp_coef: Coefficient of the ``logsumexp^2`` regulariser of the InfoNCE losses
     :param ent_coef: Entropy coefficient alpha of the actor loss: a float (0 for state-based tasks, as in
         the paper), or ``"auto"`` (``"auto_0.1"`` to start at 0.1) to learn it towards ``target_entropy``
     :param target_entropy: Target entropy when alpha is learned (``"auto"``: ``-dim(a)``, as for image tasks)
@@ -236,7 +238,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
             if self.loss == "nce":
                 critic_loss = nce_loss(logits)
             else:
-                critic_loss = infonce_loss(logits, self.logsumexp_coef)
+                critic_loss = infonce_loss(logits, self.logsumexp_coef, INFONCE_DIRECTIONS[self.loss])
 
             # Actor: maximise f(s, a ~ pi(s, g), g), with g another row's goal (random) or the row's own.
             actor_goals, actor_psi = data.goals.roll(1, dims=0), psi.detach().roll(1, dims=1)
