@@ -73,6 +73,59 @@ def test_offsets_follow_truncated_geometric_law():
     assert stats.chisquare(observed, uniform[1:]).pvalue < 1e-12
 
 
+@pytest.mark.parametrize("gamma", [0.9, 0.99])
+def test_next_state_mixture_proportions(gamma):
+    """NCE + C-learning draws the next state with probability (1 - gamma) / (2 - gamma), else the geometric law."""
+    length, fraction = 40, (1 - gamma) / (2 - gamma)
+    buffer = EpisodicGoalBuffer(100_000, SPACE, ACTIONS, device="cpu", gamma=gamma)
+    fill(buffer, [[length]], 20 * length)
+    np.random.seed(1)
+    batch = buffer.sample(200_000, next_state_fraction=fraction)
+    steps = batch.observations["observation"][:, 2].numpy().astype(int)
+    offsets = batch.goals[:, 2].numpy().astype(int) - steps
+    expected = np.zeros(length + 1)
+    for step, count in zip(*np.unique(steps, return_counts=True), strict=True):
+        expected[1 : length - step + 1] += count * (1 - fraction) * truncated_geometric(gamma, length - step)
+    expected[1] += fraction * len(steps)
+    observed = np.bincount(offsets, minlength=length + 1)
+    assert observed[0] == 0
+    assert stats.chisquare(observed[1:], expected[1:]).pvalue > 1e-3
+    # Power: the plain geometric law (no mixture) is rejected by the same counts.
+    plain = np.zeros(length + 1)
+    for step, count in zip(*np.unique(steps, return_counts=True), strict=True):
+        plain[1 : length - step + 1] += count * truncated_geometric(gamma, length - step)
+    assert stats.chisquare(observed[1:], plain[1:]).pvalue < 1e-12
+
+
+def test_next_observations_are_the_following_row():
+    buffer = EpisodicGoalBuffer(1_000, SPACE, ACTIONS, device="cpu", n_envs=2)
+    fill(buffer, [[5, 3], [4]], 60)
+    batch = buffer.sample(2_000, next_state_fraction=1.0, next_observations=True)
+    obs, next_obs = batch.observations["observation"].numpy(), batch.next_observations["observation"].numpy()
+    # Same env, same episode, one step later; and with next_state_fraction=1 the goal is that state.
+    np.testing.assert_array_equal(next_obs[:, :2], obs[:, :2])
+    np.testing.assert_array_equal(next_obs[:, 2], obs[:, 2] + 1)
+    np.testing.assert_array_equal(batch.goals.numpy(), next_obs)
+    assert buffer.sample(8).next_observations is None
+
+
+def test_add_episode_stores_whole_episodes():
+    buffer = EpisodicGoalBuffer(40, SPACE, ACTIONS, device="cpu", n_envs=2)
+    for episode in range(12):
+        length = 3 + episode % 4
+        steps = np.arange(length + 1)
+        tags = tagged(np.full(length + 1, episode % 2), np.full(length + 1, episode), steps)
+        buffer.add_episode(tags, np.full((length, 1), 0.25), env_idx=episode % 2)
+    # 20 rows per column: the oldest episodes were overwritten and dropped whole.
+    batch = buffer.sample(5_000)
+    obs, goals = batch.observations["observation"].numpy(), batch.goals.numpy()
+    np.testing.assert_array_equal(goals[:, :2], obs[:, :2])
+    assert (goals[:, 2] > obs[:, 2]).all() and np.all(batch.actions.numpy() == 0.25)
+    kept = {int(e) for e in np.unique(obs[:, 1])}
+    assert kept and min(kept) > 0 and max(kept) == 11
+    assert buffer.n_transitions == sum(3 + e % 4 for e in kept)
+
+
 def test_start_states_are_uniform_over_transitions():
     buffer = EpisodicGoalBuffer(10_000, SPACE, ACTIONS, device="cpu", gamma=0.9)
     fill(buffer, [[10]], 500)

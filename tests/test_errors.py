@@ -47,7 +47,7 @@ def test_keys_are_configurable():
     space = spaces.Dict({"proprio": BOX, "object": BOX, "target": BOX})
     model = ContrastiveRL("MultiInputPolicy", SpacesEnv(space, ACTION), **{
         **FAST, "policy_kwargs": dict(state_keys=["proprio"], achieved_goal_key="object", goal_key="target")})
-    assert model.replay_buffer.achieved_goal_key == "object" and model.replay_buffer.observation_keys == ["proprio"]
+    assert model.replay_buffer.achieved_goal_key == "object" and model.replay_buffer.observation_keys == ["proprio", "target"]
 
 
 @pytest.mark.parametrize(("kwargs", "message"), [(dict(loss="bce"), "Unknown critic loss"),

@@ -4,7 +4,7 @@ import math
 
 import torch as th
 
-from sb3_contrastive.common.losses import infonce_loss, nce_loss
+from sb3_contrastive.common.losses import c_learning_loss, c_learning_weights, infonce_loss, nce_loss
 
 LOGITS = th.tensor([[[1.0, -2.0], [0.5, 3.0]]])
 
@@ -45,3 +45,45 @@ def test_losses_fall_as_positives_separate_from_negatives():
     sharp = th.tensor([[[5.0, -5.0], [-5.0, 5.0]]])
     assert nce_loss(sharp) < nce_loss(th.zeros(1, 2, 2))
     assert infonce_loss(sharp, 0.0) < infonce_loss(th.zeros(1, 2, 2), 0.0)
+
+
+def test_c_learning_weights_are_clipped_odds_of_the_pessimistic_critic():
+    # Odds p / (1 - p) of sigmoid(x) are exp(x); the min over the twin critics is used; clip at 20.
+    next_logits = th.tensor([[0.0, 1.0, 5.0, -30.0], [0.5, -1.0, 4.0, 2.0]])
+    expected = [1.0, math.exp(-1.0), 20.0, math.exp(-30.0)]
+    weights = c_learning_weights(next_logits.requires_grad_(True))
+    assert not weights.requires_grad
+    for got, want in zip(weights.tolist(), expected, strict=True):
+        assert math.isclose(got, want, rel_tol=1e-5)
+
+
+def test_c_learning_losses_by_hand():
+    gamma, pos, neg, w = 0.9, 1.0, -0.5, 3.0
+    logits_pos, logits_neg, weights = th.tensor([[pos]]), th.tensor([[neg]]), th.tensor([w])
+    # C-learning: (1 - gamma) BCE(f+, 1) + gamma w BCE(f-, 1) + BCE(f-, 0).
+    td = (1 - gamma) * softplus(-pos) + gamma * w * softplus(-neg) + softplus(neg)
+    assert math.isclose(c_learning_loss(logits_pos, logits_neg, weights, gamma, add_mc=False).item(), td, rel_tol=1e-6)
+    # NCE + C-learning (appendix D): (2 - gamma) BCE(f+, 1) + gamma w BCE(f-, 1) + 2 BCE(f-, 0).
+    mixed = (2 - gamma) * softplus(-pos) + gamma * w * softplus(-neg) + 2 * softplus(neg)
+    assert math.isclose(c_learning_loss(logits_pos, logits_neg, weights, gamma, add_mc=True).item(), mixed, rel_tol=1e-6)
+
+
+def test_c_learning_optimum_is_the_bellman_ratio():
+    """For one cell, the minimiser of the TD loss has odds ((1 - gamma) p_next + gamma w p_g) / p_g."""
+    gamma, p_next, p_g, w = 0.8, 0.3, 0.1, 2.0
+    f_pos = th.zeros(1, requires_grad=True)
+    optimizer = th.optim.Adam([f_pos], lr=0.05)
+    for _ in range(3000):
+        # The same logit is a positive with probability p_next and a random goal with probability p_g.
+        loss = p_next * (1 - gamma) * th.nn.functional.softplus(-f_pos) + p_g * (
+            gamma * w * th.nn.functional.softplus(-f_pos) + th.nn.functional.softplus(f_pos)
+        )
+        optimizer.zero_grad()
+        loss.sum().backward()
+        optimizer.step()
+    expected = math.log(((1 - gamma) * p_next + gamma * w * p_g) / p_g)
+    assert math.isclose(f_pos.item(), expected, abs_tol=1e-3)
+    # And it is what c_learning_loss computes for that cell.
+    cell = c_learning_loss(f_pos.detach().view(1, 1), f_pos.detach().view(1, 1), th.tensor([w]), gamma, add_mc=False)
+    by_hand = (1 - gamma) * softplus(-f_pos.item()) + gamma * w * softplus(-f_pos.item()) + softplus(f_pos.item())
+    assert math.isclose(cell.item(), by_hand, rel_tol=1e-6)

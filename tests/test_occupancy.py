@@ -1,6 +1,7 @@
 """Proposition 1: on a tabular chain with a fixed policy, the critic recovers the occupancy ratio."""
 
 import numpy as np
+import pytest
 import torch as th
 from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.utils import ConstantSchedule
@@ -37,7 +38,7 @@ def learned_logits(model: ContrastiveRL, n_states: int) -> np.ndarray:
     return out
 
 
-def train_critic(loss: str) -> tuple[ContrastiveRL, RingEnv]:
+def train_critic(loss: str, **kwargs) -> tuple[ContrastiveRL, RingEnv]:
     env = RingEnv()
     model = ContrastiveRL(
         "MultiInputPolicy",
@@ -50,6 +51,7 @@ def train_critic(loss: str) -> tuple[ContrastiveRL, RingEnv]:
         policy_kwargs=dict(net_arch=[64, 64], repr_dim=16),
         seed=0,
         device="cpu",
+        **kwargs,
     )
     model.learn(20_000)
     model.train(gradient_steps=2_000, batch_size=BATCH)
@@ -81,6 +83,18 @@ def test_backward_cpc_critic_recovers_occupancy_ratio_up_to_goal_constant():
     logits, truth = learned_logits(model, env.n_states), true_log_ratio(env)
     centred = np.abs((logits - logits.mean((0, 1), keepdims=True)) - (truth - truth.mean((0, 1), keepdims=True)))
     assert centred.mean() < MEAN_TOL and centred.max() < MAX_TOL, np.round(centred, 2)
+
+
+@pytest.mark.parametrize("loss", ["nce+c_learning", "c_learning"])
+def test_td_critics_recover_occupancy_ratio(loss):
+    """
+    The TD objectives evaluate the actor (a' ~ pi(s', g)): a large fixed entropy coefficient holds it at the
+    maximum-entropy, symmetric policy, so that it moves either way with probability 1/2 like the data. One
+    positive and one random goal per row, equally weighted at the optimum: exp f* = ratio, with no shift.
+    """
+    model, env = train_critic(loss, ent_coef=100.0)
+    error = np.abs(learned_logits(model, env.n_states) - true_log_ratio(env))
+    assert error.mean() < MEAN_TOL and error.max() < MAX_TOL, np.round(error, 2)
 
 
 def test_tolerance_tells_the_ratio_from_other_occupancies():

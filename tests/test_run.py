@@ -105,9 +105,41 @@ def test_deterministic_action_is_tanh_of_mean():
 
 
 @pytest.mark.parametrize("kwargs", [dict(loss="cpc"), dict(loss="cpc_symmetric", logsumexp_coef=0.1), dict(ent_coef="auto"), dict(ent_coef=0.1, random_goal_fraction=0.5),
+                                    dict(loss="c_learning", policy_kwargs=dict(n_critics=1)), dict(bc_coef=0.5, random_goal_fraction=0.0),
                                     dict(policy_kwargs=dict(net_arch=dict(pi=[16], qf=[32, 32]), n_critics=2, repr_dim=4))])
 def test_options_train(kwargs):
     model = ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, **kwargs}).learn(300)
     assert model._n_updates > 0
     if kwargs.get("ent_coef") == "auto":
         assert model.log_ent_coef is not None and model.log_ent_coef.item() != 0.0
+
+
+def test_td_objectives_keep_a_polyak_target_critic():
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), loss="nce+c_learning", tau=0.5, **FAST)
+    assert model.critic.n_critics == 2 and model.critic_target is not None
+    before = [p.clone() for p in model.critic_target.parameters()]
+    model.learn(300)
+    assert "train/c_learning_weight" in model.logger.name_to_value
+    for target, online, old in zip(model.critic_target.parameters(), model.critic.parameters(), before, strict=True):
+        assert not target.requires_grad or target.grad is None
+        assert not th.equal(target, old) and not th.equal(target, online)
+    # The MC objectives need no target network.
+    assert ContrastiveRL("MultiInputPolicy", make_point_env(), **FAST).critic_target is None
+
+
+@pytest.mark.parametrize(("epsilon", "kept"), [(0.0, 0.0), (1e9, 1.0)])
+def test_filtered_relabeling_bounds(epsilon, kept):
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), relabel_epsilon=epsilon, **FAST).learn(300)
+    assert model.logger.name_to_value["train/relabel_kept_fraction"] == kept
+
+
+def test_filtered_relabeling_keeps_exactly_the_rows_within_epsilon():
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), ent_coef=0.5, relabel_epsilon=1.0, **FAST).learn(300)
+    data = model.replay_buffer.sample(256)
+    kept = model._filter_relabelled(data)
+    states = model.policy.state(data.observations)
+    with th.no_grad():
+        gap = (model.actor.log_prob(model.policy.actor_input(states, data.goals), data.actions)
+               - model.actor.log_prob(model.policy.actor_input(states, data.observations["desired_goal"]), data.actions)).abs()
+    assert 0 < len(kept.actions) < 256, "the test needs rows on both sides of epsilon"
+    assert th.equal(kept.goals, data.goals[gap <= 1.0])

@@ -36,6 +36,16 @@ def test_save_load_same_actions_without_env(tmp_path, ent_coef):
         assert th.equal(loaded.log_ent_coef, model.log_ent_coef)
 
 
+def test_save_load_td_objective_restores_target_critic(tmp_path):
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), loss="nce+c_learning", seed=0, **FAST).learn(300)
+    model.save(tmp_path / "td")
+    loaded = ContrastiveRL.load(tmp_path / "td", env=make_point_env())
+    assert loaded.critic_target is not None and loaded.policy_kwargs["n_critics"] == 2
+    for a, b in zip(model.critic_target.state_dict().values(), loaded.critic_target.state_dict().values(), strict=True):
+        assert th.equal(a, b)
+    loaded.learn(200)
+
+
 def test_learn_after_load(tmp_path):
     model = ContrastiveRL("MultiInputPolicy", make_point_env(), **FAST).learn(300)
     model.save(tmp_path / "crl")

@@ -19,11 +19,13 @@ class GoalReplayBufferSamples(NamedTuple):
     :param observations: the requested observation keys of ``s_t``
     :param actions: ``a_t``, scaled to [-1, 1]
     :param goals: the achieved goal of a strictly-future state ``s_{t+k}`` of the same episode
+    :param next_observations: the observation keys of ``s_{t+1}``, when requested (TD objectives)
     """
 
     observations: dict[str, th.Tensor]
     actions: th.Tensor
     goals: th.Tensor
+    next_observations: dict[str, th.Tensor] | None = None
 
 
 class EpisodicGoalBuffer(BaseBuffer):
@@ -183,6 +185,37 @@ class EpisodicGoalBuffer(BaseBuffer):
             self.n_transitions += n_states - 1
         self.current_states[env_idx] = 0
 
+    def add_episode(self, observations: dict[str, np.ndarray], actions: np.ndarray, env_idx: int = 0) -> None:
+        """
+        Store a whole finished episode at once (offline datasets), in the column of env ``env_idx``.
+        An unfinished episode of that column ends first (``truncate_last_trajectory``).
+
+        :param observations: Dict of ``T + 1`` observations (the last one is the final state)
+        :param actions: The ``T`` actions, scaled to [-1, 1]
+        :param env_idx: Column to write to
+        """
+        n_states = len(actions) + 1
+        if n_states > self.buffer_size:
+            raise ValueError(
+                f"An episode of {n_states} states does not fit in the {self.buffer_size} rows each env has: increase buffer_size."
+            )
+        _check_finite(observations, actions)
+        if self.current_states[env_idx] > 0:
+            self._end_episode(env_idx)
+        rows = self._rows_from(int(self.column_pos[env_idx]), n_states)
+        for row in rows[self.episode_length[rows, env_idx] > 0]:
+            if self.episode_length[row, env_idx] > 0:
+                self._drop_episode_from(int(row), env_idx)
+        for key in self.observations:
+            self.observations[key][rows, env_idx] = observations[key].reshape(n_states, *self.obs_shape[key])
+        self.actions[rows[:-1], env_idx] = np.asarray(actions, dtype=np.float32).reshape(n_states - 1, self.action_dim)
+        self.actions[rows[-1], env_idx] = 0.0
+        self.episode_start[rows, env_idx] = rows[0]
+        self.current_states[env_idx] = n_states
+        self.column_pos[env_idx] = (rows[-1] + 1) % self.buffer_size
+        self.column_full[env_idx] |= bool(rows[0] + n_states >= self.buffer_size)
+        self._end_episode(env_idx)
+
     def truncate_last_trajectory(self) -> None:
         """
         End every unfinished episode at its last stored state (that state's action is dropped), so
@@ -218,36 +251,56 @@ class EpisodicGoalBuffer(BaseBuffer):
             missing -= len(keep)
         return np.concatenate(rows_out), np.concatenate(envs_out)
 
-    def sample_future_offsets(self, rows: np.ndarray, env_indices: np.ndarray) -> np.ndarray:
+    def sample_future_offsets(self, rows: np.ndarray, env_indices: np.ndarray, next_state_fraction: float = 0.0) -> np.ndarray:
         """
         :param rows: Rows of valid transitions
         :param env_indices: Their env columns
-        :return: Offsets ``k >= 1`` with ``P(k) ∝ gamma^k``, truncated at each episode's last state
+        :param next_state_fraction: Probability that the offset is 1 (the next state) instead of geometric
+        :return: Offsets ``k >= 1`` with ``P(k) ∝ gamma^k``, truncated at each episode's last state,
+            mixed with ``k = 1`` in proportion ``next_state_fraction``
         """
         position = (rows - self.episode_start[rows, env_indices]) % self.buffer_size
         horizon = self.episode_length[rows, env_indices] - position
         uniform = np.random.random(len(rows)) * -np.expm1(horizon * np.log(self.gamma))
-        offsets = np.ceil(np.log1p(-uniform) / np.log(self.gamma))
-        return np.clip(offsets, 1, horizon).astype(np.int64)
+        offsets = np.clip(np.ceil(np.log1p(-uniform) / np.log(self.gamma)), 1, horizon).astype(np.int64)
+        if next_state_fraction > 0.0:
+            offsets[np.random.random(len(rows)) < next_state_fraction] = 1
+        return offsets
 
-    def sample(self, batch_size: int, env: VecNormalize | None = None) -> GoalReplayBufferSamples:  # type: ignore[override]
+    def sample(  # type: ignore[override]
+        self,
+        batch_size: int,
+        env: VecNormalize | None = None,
+        next_state_fraction: float = 0.0,
+        next_observations: bool = False,
+    ) -> GoalReplayBufferSamples:
         """
         :param batch_size: Number of ``(s_t, a_t, g)`` triples
         :param env: ``VecNormalize`` wrapper whose statistics normalise the observations and goals
+        :param next_state_fraction: Fraction of goals taken from the next state rather than from the
+            geometric future (1.0 for C-learning, ``(1 - gamma) / (2 - gamma)`` for NCE + C-learning)
+        :param next_observations: Whether to also return ``s_{t+1}`` (the row after ``s_t``: no copy is stored)
         :return: The batch, as tensors on the buffer's device
         """
         rows, env_indices = self._sample_transitions(batch_size)
-        goal_rows = (rows + self.sample_future_offsets(rows, env_indices)) % self.buffer_size
-        observations = {key: self.observations[key][rows, env_indices] for key in self.observation_keys}
+        goal_rows = (rows + self.sample_future_offsets(rows, env_indices, next_state_fraction)) % self.buffer_size
         goals = self.observations[self.achieved_goal_key][goal_rows, env_indices]
         if env is not None and env.norm_obs:
-            observations = {key: _normalize(env, key, value) for key, value in observations.items()}
             goals = _normalize(env, self.desired_goal_key, goals)
         return GoalReplayBufferSamples(
-            observations={key: self._to_torch(value) for key, value in observations.items()},
+            observations=self._observations_at(rows, env_indices, env),
             actions=self._to_torch(self.actions[rows, env_indices]),
             goals=self._to_torch(goals),
+            next_observations=self._observations_at((rows + 1) % self.buffer_size, env_indices, env)
+            if next_observations
+            else None,
         )
+
+    def _observations_at(self, rows: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None) -> dict[str, th.Tensor]:
+        observations = {key: self.observations[key][rows, env_indices] for key in self.observation_keys}
+        if env is not None and env.norm_obs:
+            observations = {key: _normalize(env, key, value) for key, value in observations.items()}
+        return {key: self._to_torch(value) for key, value in observations.items()}
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> Any:
         raise NotImplementedError("EpisodicGoalBuffer samples whole episodes: call sample().")

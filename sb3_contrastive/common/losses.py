@@ -4,6 +4,7 @@ Row ``i`` of the batch holds a transition and its positive (future) goal ``g_i``
 goals of the other rows are samples of the goal marginal ``p(g)`` and serve as negatives.
 """
 
+import numpy as np
 import torch as th
 import torch.nn.functional as F
 
@@ -47,3 +48,47 @@ def infonce_loss(logits: th.Tensor, logsumexp_coef: float = 1e-2, direction: str
     labels = th.arange(batch_size, device=logits.device).repeat(n_critics)
     flat = logits.reshape(n_critics * batch_size, batch_size)
     return F.cross_entropy(flat, labels) + logsumexp_coef * th.logsumexp(flat, dim=1).square().mean()
+
+
+def c_learning_weights(next_logits: th.Tensor, clip: float = 20.0) -> th.Tensor:
+    """
+    Importance weights of C-learning's TD term: ``w = clip(p / (1 - p), 0, clip)`` with
+    ``p = sigmoid(min_n f_target,n(s', a', g))``, i.e. ``exp(min_n f)`` capped at ``clip``.
+
+    :param next_logits: ``(n_critics, B)`` target-critic logits at the next state, its policy action and the goal
+    :param clip: Largest weight (20 in the paper)
+    :return: ``(B,)`` weights, without gradient
+    """
+    return next_logits.detach().min(dim=0).values.clamp(max=float(np.log(clip))).exp()
+
+
+def c_learning_loss(
+    logits_pos: th.Tensor,
+    logits_neg: th.Tensor,
+    weights: th.Tensor,
+    gamma: float,
+    add_mc: bool = True,
+) -> th.Tensor:
+    """
+    C-learning (Eysenbach et al., 2021), and NCE + C-learning (appendix D), on one positive and one
+    random goal per row (no outer product: the TD target needs a next action per goal).
+
+    ``add_mc=False`` (C-learning): ``(1 - gamma) BCE(f+, 1) + gamma w BCE(f-, 1) + BCE(f-, 0)``,
+    with next-state positives. ``add_mc=True`` (NCE + C-learning): ``(2 - gamma) BCE(f+, 1) + gamma w
+    BCE(f-, 1) + 2 BCE(f-, 0)``, with positives drawn from the mixture of the next state (weight
+    ``(1 - gamma) / (2 - gamma)``) and the geometric future. Both have the optimum
+    ``exp f* = p(s_t+ = g | s, a) / p(g)``, with no batch-size shift.
+
+    :param logits_pos: ``(n_critics, B)`` logits of each row's positive goal
+    :param logits_neg: ``(n_critics, B)`` logits of each row with a random goal
+    :param weights: ``(B,)`` weights of the random goals from ``c_learning_weights``
+    :param gamma: Discount factor
+    :param add_mc: Whether to add the NCE (Monte Carlo) term
+    :return: The mean loss over critics and rows
+    """
+    positive = F.softplus(-logits_pos)  # BCE against 1
+    td_positive = gamma * weights * F.softplus(-logits_neg)
+    negative = F.softplus(logits_neg)  # BCE against 0
+    if add_mc:
+        return ((2 - gamma) * positive + td_positive + 2 * negative).mean()
+    return ((1 - gamma) * positive + td_positive + negative).mean()

@@ -2,26 +2,32 @@
 
 import io
 import pathlib
+import time
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.base_class import maybe_make_env
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import configure_logger, polyak_update
 
-from sb3_contrastive.common.buffers import EpisodicGoalBuffer
-from sb3_contrastive.common.losses import INFONCE_DIRECTIONS, infonce_loss, nce_loss
+from sb3_contrastive.common.buffers import EpisodicGoalBuffer, GoalReplayBufferSamples
+from sb3_contrastive.common.callbacks import GradientStepProgressBar
+from sb3_contrastive.common.datasets import DatasetSource, check_episode, load_episodes
+from sb3_contrastive.common.losses import INFONCE_DIRECTIONS, c_learning_loss, c_learning_weights, infonce_loss, nce_loss
 from sb3_contrastive.common.spaces import check_goal_env_spaces
 from sb3_contrastive.crl.policies import ContrastivePolicy, MultiInputPolicy
 
 SelfContrastiveRL = TypeVar("SelfContrastiveRL", bound="ContrastiveRL")
 
-CRITIC_LOSSES = ("nce", *INFONCE_DIRECTIONS)
+# The TD objectives, with the fraction of positive goals that are the next state (appendix D).
+TD_LOSSES = ("nce+c_learning", "c_learning")
+CRITIC_LOSSES = ("nce", *INFONCE_DIRECTIONS, *TD_LOSSES)
 
 
 class ContrastiveRL(OffPolicyAlgorithm):
@@ -48,13 +54,22 @@ class ContrastiveRL(OffPolicyAlgorithm):
     :param gradient_steps: Gradient steps of each training phase (-1: as many as env steps collected)
     :param loss: Critic objective: ``"nce"`` (binary NCE, the paper's default), ``"cpc"`` (InfoNCE over
         the goals of each row, appendix C), ``"cpc_backward"`` (InfoNCE over the state-actions of each
-        goal) or ``"cpc_symmetric"`` (the mean of both)
+        goal), ``"cpc_symmetric"`` (the mean of both), ``"nce+c_learning"`` (appendix D: NCE plus
+        C-learning's TD term) or ``"c_learning"`` (the TD term alone, next-state positives). The TD
+        objectives keep a Polyak target critic and default to twin critics (``n_critics=2``).
     :param logsumexp_coef: Coefficient of the ``logsumexp^2`` regulariser of the InfoNCE losses
+    :param tau: Polyak coefficient of the target critic of the TD objectives (0.005 in the paper)
     :param ent_coef: Entropy coefficient alpha of the actor loss: a float (0 for state-based tasks, as in
         the paper), or ``"auto"`` (``"auto_0.1"`` to start at 0.1) to learn it towards ``target_entropy``
     :param target_entropy: Target entropy when alpha is learned (``"auto"``: ``-dim(a)``, as for image tasks)
     :param random_goal_fraction: Fraction of actor-loss goals that are random goals (the goals of other
-        transitions of the batch); the rest are the transitions' own future goals. 1.0 in the paper.
+        transitions of the batch); the rest are the transitions' own future goals. 1.0 in the paper
+        (Table 2), 0.0 offline (Table 3).
+    :param bc_coef: Weight of behaviour cloning in the actor loss, ``bc_coef * -log pi(a_data | s, g) +
+        (1 - bc_coef) * actor_loss`` (0.05 for offline training in the paper's code; 0 online)
+    :param relabel_epsilon: Filtered relabeling (Sec. 4.5): train only on transitions whose action is about
+        as likely under the relabelled goal as under the commanded one,
+        ``|log pi(a | s, g) - log pi(a | s, g_commanded)| <= relabel_epsilon``. None (the paper's default): no filter.
     :param replay_buffer_class: Replay buffer class (an ``EpisodicGoalBuffer`` subclass)
     :param replay_buffer_kwargs: Keyword arguments of the replay buffer
     :param policy_kwargs: Keyword arguments of the policy (``net_arch``, ``repr_dim``, ``n_critics``,
@@ -84,9 +99,12 @@ class ContrastiveRL(OffPolicyAlgorithm):
         gradient_steps: int = 16,
         loss: str = "nce",
         logsumexp_coef: float = 1e-2,
+        tau: float = 0.005,
         ent_coef: str | float = 0.0,
         target_entropy: str | float = "auto",
         random_goal_fraction: float = 1.0,
+        bc_coef: float = 0.0,
+        relabel_epsilon: float | None = None,
         replay_buffer_class: type[EpisodicGoalBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -128,9 +146,12 @@ class ContrastiveRL(OffPolicyAlgorithm):
         )
         self.loss = loss
         self.logsumexp_coef = logsumexp_coef
+        self.tau = tau
         self.ent_coef = ent_coef
         self.target_entropy = target_entropy
         self.random_goal_fraction = random_goal_fraction
+        self.bc_coef = bc_coef
+        self.relabel_epsilon = relabel_epsilon
         self.log_ent_coef: th.Tensor | None = None
         self.ent_coef_optimizer: th.optim.Adam | None = None
         if _init_setup_model:
@@ -144,8 +165,14 @@ class ContrastiveRL(OffPolicyAlgorithm):
             )
         if self.loss not in CRITIC_LOSSES:
             raise ValueError(f"Unknown critic loss {self.loss!r}: choose one of {CRITIC_LOSSES}.")
-        if not 0.0 <= self.random_goal_fraction <= 1.0:
-            raise ValueError(f"random_goal_fraction must lie in [0, 1], got {self.random_goal_fraction}.")
+        for name in ("random_goal_fraction", "bc_coef", "tau"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)}.")
+        if self.relabel_epsilon is not None and self.relabel_epsilon < 0:
+            raise ValueError(f"relabel_epsilon must be None (no filter) or >= 0, got {self.relabel_epsilon}.")
+        if self.loss in TD_LOSSES:
+            # Saved in the model's policy_kwargs, so that loading rebuilds the same networks.
+            self.policy_kwargs = {"n_critics": 2, **self.policy_kwargs, "target_critic": True}
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
         self.policy = self.policy_class(  # type: ignore[assignment]
@@ -154,6 +181,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
         self.policy = self.policy.to(self.device)
         self.actor = self.policy.actor
         self.critic = self.policy.critic
+        self.critic_target = self.policy.critic_target
         self._convert_train_freq()
         # Without an env (e.g. `load` for evaluation) no buffer is allocated; `_setup_learn` builds it when needed.
         if self.env is not None:
@@ -176,12 +204,15 @@ class ContrastiveRL(OffPolicyAlgorithm):
             return
         buffer_class = self.replay_buffer_class or EpisodicGoalBuffer
         if not issubclass(buffer_class, EpisodicGoalBuffer):
-            raise TypeError(f"ContrastiveRL samples whole episodes: replay_buffer_class must subclass EpisodicGoalBuffer, got {buffer_class}.")
+            raise TypeError(
+                f"ContrastiveRL samples whole episodes: replay_buffer_class must subclass EpisodicGoalBuffer, got {buffer_class}."
+            )
         buffer_kwargs = {
             "gamma": self.gamma,
             "achieved_goal_key": self.policy.achieved_goal_key,
             "desired_goal_key": self.policy.goal_key,
-            "observation_keys": self.policy.state_keys,
+            # The commanded goal too, which filtered relabeling compares against.
+            "observation_keys": list(dict.fromkeys([*self.policy.state_keys, self.policy.goal_key])),
             **self.replay_buffer_kwargs,
         }
         self.replay_buffer = buffer_class(
@@ -224,35 +255,55 @@ class ContrastiveRL(OffPolicyAlgorithm):
             optimizers.append(self.ent_coef_optimizer)
         self._update_learning_rate(optimizers)
         actor_params = list(self.actor.parameters())
-        critic_losses, actor_losses, log_probs, ent_coefs = [], [], [], []
+        next_state_fraction = {"c_learning": 1.0, "nce+c_learning": (1 - self.gamma) / (2 - self.gamma)}.get(self.loss, 0.0)
+        critic_losses, actor_losses, log_probs, ent_coefs, kept = [], [], [], [], []
 
         for _ in range(gradient_steps):
-            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
-            goals = {self.policy.goal_key: data.goals}
+            data = self.replay_buffer.sample(
+                batch_size,
+                env=self._vec_normalize_env,
+                next_state_fraction=next_state_fraction,
+                next_observations=self.loss in TD_LOSSES,
+            )
+            if self.relabel_epsilon is not None:
+                data = self._filter_relabelled(data)
+                kept.append(len(data.actions) / batch_size)
+                if len(data.actions) < 2:
+                    continue  # Nothing to contrast.
+            states = self.policy.state(data.observations)
 
             # Critic: B x B logits, positives on the diagonal, the other rows' goals as negatives.
-            state_features = self.critic.state_features(data.observations)
+            state_features = self.critic.state_features(states)
             phi = self.critic.phi_from_features(state_features, data.actions)
-            psi = self.critic.psi(goals)
+            psi = self.critic.psi({self.policy.goal_key: data.goals})
             logits = self.critic.logits(phi, psi)
-            if self.loss == "nce":
+            # Random goals: row i takes the goal of row i - 1.
+            random_goals, random_psi = data.goals.roll(1, dims=0), psi.detach().roll(1, dims=1)
+            if self.loss in TD_LOSSES:
+                critic_loss = self._td_loss(data, logits, random_goals)
+            elif self.loss == "nce":
                 critic_loss = nce_loss(logits)
             else:
                 critic_loss = infonce_loss(logits, self.logsumexp_coef, INFONCE_DIRECTIONS[self.loss])
 
             # Actor: maximise f(s, a ~ pi(s, g), g), with g another row's goal (random) or the row's own.
-            actor_goals, actor_psi = data.goals.roll(1, dims=0), psi.detach().roll(1, dims=1)
+            actor_goals, actor_psi = random_goals, random_psi
             if self.random_goal_fraction < 1.0:
                 use_random = th.rand(len(data.actions), device=self.device) < self.random_goal_fraction
                 actor_goals = th.where(use_random.unsqueeze(1), actor_goals, data.goals)
                 actor_psi = th.where(use_random.unsqueeze(1), actor_psi, psi.detach())
-            actions_pi, log_prob = self.actor.action_log_prob(self.policy.actor_input(data.observations, actor_goals))
+            actions_pi, log_prob = self.actor.action_log_prob(self.policy.actor_input(states, actor_goals))
             # The state encoder is shared with the critic pass; the actor's loss must not train it.
             phi_pi = self.critic.phi_from_features(state_features.detach(), actions_pi)
             q_pi = self.critic.logits(phi_pi, actor_psi, pairwise=False).min(dim=0).values
 
             ent_coef = self.ent_coef_tensor if self.log_ent_coef is None else th.exp(self.log_ent_coef.detach())
-            actor_loss = (ent_coef * log_prob - q_pi).mean()
+            actor_loss = ent_coef * log_prob - q_pi
+            if self.bc_coef > 0:
+                # The dataset's action under the same goal-conditioned distribution.
+                bc_loss = -self.actor.action_dist.log_prob(data.actions)
+                actor_loss = self.bc_coef * bc_loss + (1 - self.bc_coef) * actor_loss
+            actor_loss = actor_loss.mean()
 
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
@@ -261,6 +312,8 @@ class ContrastiveRL(OffPolicyAlgorithm):
             actor_loss.backward(inputs=actor_params)
             self.critic.optimizer.step()
             self.actor.optimizer.step()
+            if self.critic_target is not None:
+                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
 
             if self.ent_coef_optimizer is not None and self.log_ent_coef is not None:
                 ent_coef_loss = -(self.log_ent_coef * (log_prob.detach() + self.target_entropy)).mean()
@@ -274,6 +327,10 @@ class ContrastiveRL(OffPolicyAlgorithm):
             ent_coefs.append(ent_coef)
 
         self._n_updates += gradient_steps
+        if kept:
+            self.logger.record("train/relabel_kept_fraction", float(np.mean(kept)))
+        if not critic_losses:
+            return
         critic_loss_mean = th.stack(critic_losses).mean().item()
         if not np.isfinite(critic_loss_mean):
             raise FloatingPointError(
@@ -286,6 +343,48 @@ class ContrastiveRL(OffPolicyAlgorithm):
         self.logger.record("train/entropy", -th.stack(log_probs).mean().item())
         self.logger.record("train/ent_coef", th.stack(ent_coefs).mean().item())
         self._record_logits(logits.detach())
+
+    def _td_loss(self, data: GoalReplayBufferSamples, logits: th.Tensor, random_goals: th.Tensor) -> th.Tensor:
+        """C-learning's loss (alone or with NCE): the diagonal positives and one random goal per row."""
+        assert self.critic_target is not None and data.next_observations is not None
+        with th.no_grad():
+            next_states = self.policy.state(data.next_observations)
+            next_actions, _ = self.actor.action_log_prob(self.policy.actor_input(next_states, random_goals))
+            next_phi = self.critic_target.phi(next_states, next_actions)
+            next_psi = self.critic_target.psi({self.policy.goal_key: random_goals})
+            weights = c_learning_weights(self.critic_target.logits(next_phi, next_psi, pairwise=False))
+        rows = th.arange(logits.shape[-1], device=logits.device)
+        self.logger.record("train/c_learning_weight", weights.mean().item())
+        return c_learning_loss(
+            logits.diagonal(dim1=1, dim2=2),
+            logits[:, rows, rows.roll(1)],
+            weights,
+            self.gamma,
+            add_mc=self.loss == "nce+c_learning",
+        )
+
+    def _filter_relabelled(self, data: GoalReplayBufferSamples) -> GoalReplayBufferSamples:
+        """Keep the rows whose action is about as likely under the relabelled goal as under the commanded one."""
+        if self.policy.goal_key not in data.observations:
+            raise KeyError(
+                f"Filtered relabeling compares with the commanded goal {self.policy.goal_key!r}, which this replay "
+                "buffer does not return: start a new buffer (model.replay_buffer = None)."
+            )
+        states = self.policy.state(data.observations)
+        with th.no_grad():
+            relabelled = self.actor.log_prob(self.policy.actor_input(states, data.goals), data.actions)
+            commanded = self.actor.log_prob(
+                self.policy.actor_input(states, data.observations[self.policy.goal_key]), data.actions
+            )
+        keep = (relabelled - commanded).abs() <= self.relabel_epsilon
+        return GoalReplayBufferSamples(
+            observations={key: value[keep] for key, value in data.observations.items()},
+            actions=data.actions[keep],
+            goals=data.goals[keep],
+            next_observations=None
+            if data.next_observations is None
+            else {k: v[keep] for k, v in data.next_observations.items()},
+        )
 
     def _record_logits(self, logits: th.Tensor) -> None:
         """Log how well the last batch's logits matrix separates positives from negatives."""
@@ -318,6 +417,83 @@ class ContrastiveRL(OffPolicyAlgorithm):
             progress_bar=progress_bar,
         )
 
+    def load_dataset(self, dataset: DatasetSource) -> None:
+        """
+        Add the episodes of an offline dataset to the replay buffer (built if needed), spread over its
+        env columns. Actions are scaled to [-1, 1] as SB3 stores them.
+
+        :param dataset: A ``.npz`` file of ``save_episodes_npz``, the id of a Minari dataset stored locally
+            (under ``MINARI_DATASETS_PATH``; nothing is downloaded), a ``minari.MinariDataset``, or an
+            iterable of episodes (objects with ``observations``: dict of ``T + 1``, and ``actions``: ``T``)
+        """
+        episodes = load_episodes(dataset)
+        if not episodes:
+            raise ValueError(f"The dataset {dataset} holds no episode.")
+        for episode in episodes:
+            check_episode(episode, self.observation_space, self.action_space)  # type: ignore[arg-type]
+        self._setup_replay_buffer()
+        assert self.replay_buffer is not None
+        n_states = sum(len(episode.actions) + 1 for episode in episodes)
+        if n_states > self.replay_buffer.buffer_size * self.replay_buffer.n_envs:
+            raise ValueError(f"The dataset holds {n_states} states but the buffer only {self.buffer_size}: raise buffer_size.")
+        for index, episode in enumerate(episodes):
+            actions = self.policy.scale_action(np.clip(episode.actions, self.action_space.low, self.action_space.high))  # type: ignore[attr-defined]
+            self.replay_buffer.add_episode(episode.observations, actions, env_idx=index % self.replay_buffer.n_envs)
+
+    def learn_offline(
+        self: SelfContrastiveRL,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 1_000,
+        tb_log_name: str = "ContrastiveRL_offline",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfContrastiveRL:
+        """
+        Train from the replay buffer's episodes only (see ``load_dataset``), with no env interaction.
+        Here a timestep is one gradient step: callbacks (e.g. ``EvalCallback``) and logs count them.
+        Calling ``learn`` afterwards goes on online (offline-to-online; set ``learning_starts`` low).
+
+        :param total_timesteps: Number of gradient steps
+        :param callback: Callback(s) called after every gradient step
+        :param log_interval: Gradient steps between two log dumps
+        :param tb_log_name: Name of the run for tensorboard
+        :param reset_num_timesteps: Whether to count from zero
+        :param progress_bar: Display a progress bar (tqdm and rich)
+        :return: The trained model
+        """
+        if self.replay_buffer is None or self.replay_buffer.n_transitions == 0:
+            raise ValueError("The replay buffer holds no finished episode: call model.load_dataset(...) before learn_offline.")
+        if reset_num_timesteps:
+            self.num_timesteps = 0
+        start_step = self.num_timesteps
+        total_timesteps += start_step
+        self.start_time = time.time_ns()
+        if not self._custom_logger:
+            self._logger = configure_logger(self.verbose, self.tensorboard_log, tb_log_name, reset_num_timesteps)
+        callbacks = callback if isinstance(callback, list) else [] if callback is None else [callback]
+        callback = self._init_callback([*callbacks, *([GradientStepProgressBar()] if progress_bar else [])])
+        callback.on_training_start(locals(), globals())
+        chunk = max(self.gradient_steps, 1)
+        continue_training = True
+        while continue_training and self.num_timesteps < total_timesteps:
+            steps = min(chunk, total_timesteps - self.num_timesteps)
+            self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
+            self.train(gradient_steps=steps, batch_size=self.batch_size)
+            for _ in range(steps):
+                self.num_timesteps += 1
+                continue_training = callback.on_step()
+                if not continue_training:
+                    break
+            if self.num_timesteps // log_interval > (self.num_timesteps - steps) // log_interval or not continue_training:
+                elapsed = max((time.time_ns() - self.start_time) / 1e9, 1e-9)
+                self.logger.record("time/gradient_steps_per_second", int((self.num_timesteps - start_step) / elapsed))
+                self.logger.record("time/time_elapsed", int(elapsed), exclude="tensorboard")
+                self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+                self.logger.dump(step=self.num_timesteps)
+        callback.on_training_end()
+        return self
+
     def load_replay_buffer(
         self,
         path: str | pathlib.Path | io.BufferedIOBase,
@@ -340,11 +516,10 @@ class ContrastiveRL(OffPolicyAlgorithm):
         self.replay_buffer = buffer
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor", "critic"]
+        return [*super()._excluded_save_params(), "actor", "critic", "critic_target"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts = ["policy", "actor.optimizer", "critic.optimizer"]
         if self.ent_coef_optimizer is not None:
             return [*state_dicts, "ent_coef_optimizer"], ["log_ent_coef"]
         return state_dicts, ["ent_coef_tensor"]
-

@@ -5,16 +5,18 @@ from typing import Any
 
 import numpy as np
 import torch as th
+import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.policies import BaseModel, BasePolicy
 from stable_baselines3.common.preprocessing import get_action_dim, preprocess_obs
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor, create_mlp, get_actor_critic_arch
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor, get_actor_critic_arch
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.sac.policies import LOG_STD_MAX, Actor
 from torch import nn
 
 from sb3_contrastive.common.energies import ENERGIES, energy
 from sb3_contrastive.common.spaces import ACHIEVED_GOAL_KEY, GOAL_KEY, STATE_KEYS, check_goal_env_spaces
+from sb3_contrastive.common.towers import create_tower
 
 
 class ContrastiveActor(Actor):
@@ -28,6 +30,8 @@ class ContrastiveActor(Actor):
     :param features_dim: Size of that vector
     :param activation_fn: Activation function
     :param min_std: Smallest standard deviation of the Gaussian before the tanh (1e-6 in the paper)
+    :param layer_norm: Whether each hidden layer is followed by a layer norm
+    :param residual_block_size: Hidden layers per residual block (0: a plain MLP; see ``create_tower``)
     :param normalize_images: Whether to divide image observations by 255
     """
 
@@ -40,6 +44,8 @@ class ContrastiveActor(Actor):
         features_dim: int,
         activation_fn: type[nn.Module] = nn.ReLU,
         min_std: float = 1e-6,
+        layer_norm: bool = False,
+        residual_block_size: int = 0,
         normalize_images: bool = True,
     ):
         super().__init__(
@@ -52,11 +58,24 @@ class ContrastiveActor(Actor):
             normalize_images=normalize_images,
         )
         self.min_std = min_std
+        self.layer_norm = layer_norm
+        self.residual_block_size = residual_block_size
+        if layer_norm or residual_block_size > 0:
+            self.latent_pi = create_tower(features_dim, -1, net_arch, activation_fn, layer_norm, residual_block_size)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(min_std=self.min_std)
+        data.update(min_std=self.min_std, layer_norm=self.layer_norm, residual_block_size=self.residual_block_size)
         return data
+
+    def log_prob(self, obs: PyTorchObs, actions: th.Tensor) -> th.Tensor:
+        """
+        :param obs: Actor input (state keys and goal key)
+        :param actions: Actions scaled to [-1, 1], e.g. those of a dataset
+        :return: ``log pi(actions | obs)``
+        """
+        mean_actions, log_std, _ = self.get_action_dist_params(obs)
+        return self.action_dist.proba_distribution(mean_actions, log_std).log_prob(actions)
 
     def get_action_dist_params(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
         latent_pi = self.latent_pi(self.extract_features(obs, self.features_extractor))
@@ -83,6 +102,10 @@ class ContrastiveCritic(BaseModel):
     :param energy: How representations make a logit: ``"dot"`` (the paper), ``"l2"``, ``"l2_squared"``
         or ``"cosine"`` (with a learned temperature, initialised at ``initial_temperature``)
     :param initial_temperature: Starting temperature of the ``"cosine"`` energy
+    :param normalize_repr: Whether ``phi`` and ``psi`` are scaled to unit L2 norm (appendix G: tried, off)
+    :param repr_activation_fn: Activation applied to the representations (e.g. ``nn.Tanh``; appendix G: off)
+    :param layer_norm: Whether each hidden layer of the towers is followed by a layer norm
+    :param residual_block_size: Hidden layers per residual block of the towers (0: a plain MLP; see ``create_tower``)
     :param normalize_images: Whether to divide image observations by 255
     """
 
@@ -99,6 +122,10 @@ class ContrastiveCritic(BaseModel):
         n_critics: int = 1,
         energy: str = "dot",
         initial_temperature: float = 0.1,
+        normalize_repr: bool = False,
+        repr_activation_fn: type[nn.Module] | None = None,
+        layer_norm: bool = False,
+        residual_block_size: int = 0,
         normalize_images: bool = True,
     ):
         if energy not in ENERGIES:
@@ -114,25 +141,38 @@ class ContrastiveCritic(BaseModel):
         self.n_critics = n_critics
         self.energy = energy
         self.initial_temperature = initial_temperature
+        self.normalize_repr = normalize_repr
+        self.repr_activation_fn = repr_activation_fn
+        self.layer_norm = layer_norm
+        self.residual_block_size = residual_block_size
         # A parameter of the critic, so that its optimiser trains it and its state dict saves it.
         self.log_temperature = nn.Parameter(th.tensor(float(np.log(initial_temperature)))) if energy == "cosine" else None
         self.phi_extractor = self.make_features_extractor()
         self.psi_extractor = features_extractor_class(goal_space, **self.features_extractor_kwargs)
+        tower_kwargs = dict(
+            activation_fn=activation_fn,
+            layer_norm=layer_norm,
+            residual_block_size=residual_block_size,
+            output_activation_fn=repr_activation_fn,
+        )
         phi_input_dim = self.phi_extractor.features_dim + get_action_dim(action_space)
         self.phi_heads = nn.ModuleList(
-            nn.Sequential(*create_mlp(phi_input_dim, repr_dim, net_arch, activation_fn)) for _ in range(n_critics)
+            create_tower(phi_input_dim, repr_dim, net_arch, **tower_kwargs) for _ in range(n_critics)
         )
         self.psi_heads = nn.ModuleList(
-            nn.Sequential(*create_mlp(self.psi_extractor.features_dim, repr_dim, net_arch, activation_fn))
-            for _ in range(n_critics)
+            create_tower(self.psi_extractor.features_dim, repr_dim, net_arch, **tower_kwargs) for _ in range(n_critics)
         )
+
+    def _represent(self, heads: nn.ModuleList, inputs: th.Tensor) -> th.Tensor:
+        representations = th.stack([head(inputs) for head in heads])
+        return F.normalize(representations, dim=-1) if self.normalize_repr else representations
 
     def state_features(self, obs: PyTorchObs) -> th.Tensor:
         """
-        :param obs: State observations (the keys of ``observation_space``)
+        :param obs: Observations holding at least the keys of ``observation_space`` (other keys are ignored)
         :return: The state's features, input of ``phi`` with the action
         """
-        return self.extract_features(obs, self.phi_extractor)
+        return self.extract_features({key: obs[key] for key in self.observation_space.spaces}, self.phi_extractor)  # type: ignore[index]
 
     def phi_from_features(self, state_features: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """
@@ -140,8 +180,7 @@ class ContrastiveCritic(BaseModel):
         :param actions: Actions scaled to [-1, 1]
         :return: ``(n_critics, B, repr_dim)`` state-action representations
         """
-        inputs = th.cat([state_features, actions], dim=1)
-        return th.stack([head(inputs) for head in self.phi_heads])
+        return self._represent(self.phi_heads, th.cat([state_features, actions], dim=1))
 
     def phi(self, obs: PyTorchObs, actions: th.Tensor) -> th.Tensor:
         """
@@ -157,7 +196,7 @@ class ContrastiveCritic(BaseModel):
         :return: ``(n_critics, B, repr_dim)`` goal representations
         """
         features = self.psi_extractor(preprocess_obs(goals, self.goal_space, normalize_images=self.normalize_images))
-        return th.stack([head(features) for head in self.psi_heads])
+        return self._represent(self.psi_heads, features)
 
     def logits(self, phi: th.Tensor, psi: th.Tensor, pairwise: bool = True) -> th.Tensor:
         """
@@ -181,6 +220,10 @@ class ContrastiveCritic(BaseModel):
             n_critics=self.n_critics,
             energy=self.energy,
             initial_temperature=self.initial_temperature,
+            normalize_repr=self.normalize_repr,
+            repr_activation_fn=self.repr_activation_fn,
+            layer_norm=self.layer_norm,
+            residual_block_size=self.residual_block_size,
             features_extractor_class=self.features_extractor_class,
             features_extractor_kwargs=self.features_extractor_kwargs,
         )
@@ -206,6 +249,13 @@ class ContrastivePolicy(BasePolicy):
     :param energy: Critic energy: ``"dot"`` (the paper), ``"l2"``, ``"l2_squared"`` or ``"cosine"``
         (cosine similarity over a learned temperature)
     :param initial_temperature: Starting temperature of the ``"cosine"`` energy
+    :param normalize_repr: Whether ``phi`` and ``psi`` are scaled to unit L2 norm (appendix G: tried, off)
+    :param repr_activation_fn: Activation applied to the representations (e.g. ``nn.Tanh``; appendix G: off)
+    :param layer_norm: Whether each hidden layer of every network is followed by a layer norm
+    :param residual_block_size: Hidden layers per residual block of every network (0: plain MLPs; 4 and
+        ``net_arch=[256] * 9`` or deeper build the residual towers of the 1000-layer networks work)
+    :param target_critic: Whether to keep a Polyak-averaged copy of the critic (``critic_target``), which
+        the TD objectives need; ``ContrastiveRL`` sets it from its ``loss``
     :param actor_min_std: Smallest standard deviation of the actor's Gaussian
     :param state_keys: Observation keys of the state ``s``
     :param goal_key: Observation key of the commanded goal
@@ -233,6 +283,11 @@ class ContrastivePolicy(BasePolicy):
         n_critics: int = 1,
         energy: str = "dot",
         initial_temperature: float = 0.1,
+        normalize_repr: bool = False,
+        repr_activation_fn: type[nn.Module] | None = None,
+        layer_norm: bool = False,
+        residual_block_size: int = 0,
+        target_critic: bool = False,
         actor_min_std: float = 1e-6,
         state_keys: Sequence[str] = STATE_KEYS,
         goal_key: str = GOAL_KEY,
@@ -262,6 +317,11 @@ class ContrastivePolicy(BasePolicy):
         self.n_critics = n_critics
         self.energy = energy
         self.initial_temperature = initial_temperature
+        self.normalize_repr = normalize_repr
+        self.repr_activation_fn = repr_activation_fn
+        self.layer_norm = layer_norm
+        self.residual_block_size = residual_block_size
+        self.target_critic = target_critic
         self.actor_min_std = actor_min_std
         self.state_keys = list(state_keys)
         self.goal_key = goal_key
@@ -282,13 +342,31 @@ class ContrastivePolicy(BasePolicy):
             actor_extractor.features_dim,
             activation_fn=self.activation_fn,
             min_std=self.actor_min_std,
+            layer_norm=self.layer_norm,
+            residual_block_size=self.residual_block_size,
             normalize_images=self.normalize_images,
         )
-        self.critic = ContrastiveCritic(
+        self.critic = self.make_critic(state_space, goal_space, critic_arch)
+        self.critic_target: ContrastiveCritic | None = None
+        if self.target_critic:
+            self.critic_target = self.make_critic(state_space, goal_space, critic_arch)
+            self.critic_target.load_state_dict(self.critic.state_dict())
+            self.critic_target.set_training_mode(False)
+        self.actor.optimizer = self.optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.critic.optimizer = self.optimizer_class(self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    def make_critic(self, state_space: spaces.Dict, goal_space: spaces.Dict, net_arch: list[int]) -> ContrastiveCritic:
+        """
+        :param state_space: Space of the state keys
+        :param goal_space: Space of the goal key
+        :param net_arch: Hidden layer sizes of each tower
+        :return: A new critic with this policy's settings
+        """
+        return ContrastiveCritic(
             state_space,
             self.action_space,  # type: ignore[arg-type]
             goal_space,
-            critic_arch,
+            net_arch,
             repr_dim=self.repr_dim,
             features_extractor_class=self.features_extractor_class,
             features_extractor_kwargs=self.features_extractor_kwargs,
@@ -296,10 +374,12 @@ class ContrastivePolicy(BasePolicy):
             n_critics=self.n_critics,
             energy=self.energy,
             initial_temperature=self.initial_temperature,
+            normalize_repr=self.normalize_repr,
+            repr_activation_fn=self.repr_activation_fn,
+            layer_norm=self.layer_norm,
+            residual_block_size=self.residual_block_size,
             normalize_images=self.normalize_images,
         )
-        self.actor.optimizer = self.optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
-        self.critic.optimizer = self.optimizer_class(self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
 
     def state(self, obs: PyTorchObs) -> dict[str, th.Tensor]:
         """
@@ -325,6 +405,11 @@ class ContrastivePolicy(BasePolicy):
             n_critics=self.n_critics,
             energy=self.energy,
             initial_temperature=self.initial_temperature,
+            normalize_repr=self.normalize_repr,
+            repr_activation_fn=self.repr_activation_fn,
+            layer_norm=self.layer_norm,
+            residual_block_size=self.residual_block_size,
+            target_critic=self.target_critic,
             actor_min_std=self.actor_min_std,
             state_keys=self.state_keys,
             goal_key=self.goal_key,
