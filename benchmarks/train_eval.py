@@ -1,0 +1,133 @@
+"""
+Train ContrastiveRL on one goal env with its shipped hyperparameters (plus overrides), evaluate, save, plot.
+
+    python -m benchmarks.train_eval --env FetchPush-v4 [--seed 0] [--steps N] [--set loss='"cpc"'] [--out DIR]
+
+Writes ``model.zip``, ``evaluations.npz``, ``curve.png`` (deterministic success over training) and
+``summary.json`` into ``--out`` (default ``benchmarks/results/<env>/seed_<seed>``).
+"""
+
+import argparse
+import ast
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import gymnasium_robotics
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from stable_baselines3.common.monitor import Monitor
+
+from benchmarks.hyperparams import load_hyperparams
+from sb3_contrastive import ContrastiveRL
+from sb3_contrastive.common.evaluation import GoalEvalCallback, evaluate_success
+
+gym.register_envs(gymnasium_robotics)
+
+
+def train_eval(
+    env_id: str,
+    seed: int,
+    out: Path,
+    steps: int | None = None,
+    overrides: dict[str, Any] | None = None,
+    eval_freq: int = 2_500,
+    eval_episodes: int = 50,
+) -> dict[str, Any]:
+    """
+    :param env_id: Env with an entry in ``zoo_hyperparams/contrastive_rl.yml``
+    :param seed: Seed of the model and (plus 1000) of the evaluation env
+    :param out: Output folder
+    :param steps: Env steps (default: the yaml's ``n_timesteps``)
+    :param overrides: Hyperparameters replacing the yaml's
+    :param eval_freq: Env steps between two evaluations
+    :param eval_episodes: Deterministic episodes per evaluation
+    :return: The summary also written to ``summary.json``
+    """
+    n_timesteps, hyperparams = load_hyperparams(env_id)
+    hyperparams.update(overrides or {})
+    steps = steps or n_timesteps
+    out.mkdir(parents=True, exist_ok=True)
+    model = ContrastiveRL("MultiInputPolicy", Monitor(gym.make(env_id)), seed=seed, verbose=0, **hyperparams)
+    eval_env = Monitor(gym.make(env_id))
+    eval_env.reset(seed=seed + 1000)
+    callback = GoalEvalCallback(eval_env, eval_freq=eval_freq, n_eval_episodes=eval_episodes, log_path=str(out))
+
+    start = time.perf_counter()
+    model.learn(steps, callback=callback, progress_bar=True)
+    train_seconds = time.perf_counter() - start
+    model.save(out / "model")
+
+    final = evaluate_success(ContrastiveRL.load(out / "model"), eval_env, n_eval_episodes=eval_episodes)
+    summary = {
+        "env": env_id,
+        "seed": seed,
+        "steps": steps,
+        "overrides": {key: repr(value) for key, value in (overrides or {}).items()},
+        "train_seconds": round(train_seconds, 1),
+        "env_steps_per_second": round(steps / train_seconds, 1),
+        "curve_timesteps": callback.evaluations_timesteps,
+        "curve_success_any": callback.success_any_history,
+        "curve_success_final": [float(np.mean(s)) for s in callback.evaluations_successes],
+        **final,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    ax.plot(summary["curve_timesteps"], summary["curve_success_any"], marker="o", label="any step")
+    ax.plot(summary["curve_timesteps"], summary["curve_success_final"], marker="s", label="final step")
+    ax.set(xlabel="env steps", ylabel="success rate", ylim=(-0.02, 1.02), title=f"ContrastiveRL on {env_id} (seed {seed})")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "curve.png", dpi=120)
+    plt.close(fig)
+    return summary
+
+
+def parse_overrides(pairs: list[str]) -> dict[str, Any]:
+    """
+    :param pairs: ``key=value`` strings, values as Python literals (``loss='"cpc"'``, ``batch_size=512``)
+    :return: The overrides
+    """
+    overrides = {}
+    for pair in pairs:
+        key, _, value = pair.partition("=")
+        try:
+            overrides[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            overrides[key] = value  # a bare string, e.g. loss=cpc
+    return overrides
+
+
+def main(env_id: str | None = None, results_name: str | None = None, description: str | None = None) -> None:
+    """
+    :param env_id: Default of ``--env`` (required when None)
+    :param results_name: Folder under ``benchmarks/results`` of the default ``--out`` (default: the env id)
+    :param description: Help text of the command
+    """
+    parser = argparse.ArgumentParser(description=description or __doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", default=env_id, required=env_id is None)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--steps", type=int, default=None, help="env steps (default: the yaml's n_timesteps)")
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="hyperparameter overrides")
+    parser.add_argument("--eval-freq", type=int, default=2_500)
+    parser.add_argument("--eval-episodes", type=int, default=50)
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args()
+    out = args.out or Path("benchmarks/results") / (results_name or args.env.replace("/", "_")) / f"seed_{args.seed}"
+    summary = train_eval(args.env, args.seed, out, args.steps, parse_overrides(args.set), args.eval_freq, args.eval_episodes)
+    print(
+        f"{args.env}: success {summary['success_final']:.2f} (final step), {summary['success_any']:.2f} (any step) over "
+        f"{args.eval_episodes} deterministic episodes after {summary['steps']} steps in {summary['train_seconds']:.0f} s; "
+        f"model saved to {out / 'model.zip'}"
+    )
+
+
+if __name__ == "__main__":
+    main()
