@@ -10,6 +10,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "zoo_hyperparams" / "contrastive_rl.yml"
+OFFLINE_CONF = ROOT / "zoo_hyperparams" / "contrastive_rl_offline.yml"
 # Keep runs to seconds: these override the yaml through rl_zoo3's own -params.
 QUICK = ["-params", "learning_starts:60", "buffer_size:5000", "batch_size:32", "gradient_steps:2"]
 
@@ -78,6 +79,34 @@ def test_record_video_of_fetch_reach(tmp_path):
         "-o", "videos", "--deterministic", cwd=tmp_path)
     videos = list((tmp_path / "videos").glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 1000
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", list(yaml.safe_load(OFFLINE_CONF.read_text())))
+def test_every_offline_entry_trains_and_enjoy_evaluates_it(tmp_path, env_id):
+    """Each offline entry (Table 3 values) trains from a dataset made on its real env; rl_zoo3's enjoy evaluates the run."""
+    import gymnasium as gym
+    import gymnasium_robotics
+
+    from sb3_contrastive.common.datasets import collect_episodes, save_episodes_npz
+
+    gym.register_envs(gymnasium_robotics)
+    save_episodes_npz(tmp_path / "data.npz", collect_episodes(gym.make(env_id, max_episode_steps=15), 3, seed=0))
+    zoo("train_offline", "--env", env_id, "-conf", str(OFFLINE_CONF), "--dataset", "data.npz", "-n", "20", "-f", "logs",
+        "--eval-freq", "10", "--eval-episodes", "1", "-params", "batch_size:32", "policy_kwargs:dict(net_arch=[32], repr_dim=16, n_critics=2)",
+        cwd=tmp_path)
+    run = tmp_path / "logs" / "contrastive_rl" / f"{env_id.replace('/', '-')}_1"
+    assert (run / f"{env_id.replace('/', '-')}.zip").exists() and (run / "evaluations.npz").exists()
+    assert yaml.safe_load((run / env_id.replace("/", "-") / "config.yml").read_text())["bc_coef"] == 0.05
+    enjoyed = zoo("enjoy", "--algo", "contrastive_rl", "--env", env_id, "-f", "logs", "--exp-id", "1", "-n", "60",
+                  "--no-render", "--deterministic", cwd=tmp_path)
+    env_name = env_id.replace("/", "-")
+    assert f"{env_name}_1/{env_name}.zip" in enjoyed.stdout
+    if env_id.startswith("sb3_contrastive"):  # 50-step episodes: one finishes within the 60 steps
+        assert "Success rate" in enjoyed.stdout
+    table3 = yaml.safe_load(OFFLINE_CONF.read_text())[env_id]
+    assert table3["batch_size"] == 1024 and table3["random_goal_fraction"] == 0.0
+    assert "net_arch=[1024, 1024], repr_dim=16" in table3["policy_kwargs"]
 
 
 def test_sampler_gives_constructor_arguments():

@@ -5,6 +5,9 @@ rl-baselines3-zoo with ContrastiveRL: registers ``contrastive_rl``, then runs rl
     python -m sb3_contrastive.zoo enjoy --algo contrastive_rl --env FetchReach-v4 -f logs --exp-id 0 --no-render
     python -m sb3_contrastive.zoo train ... -optimize --storage study.log --study-name crl   # optuna journal file
     python -m sb3_contrastive.zoo record_video --algo contrastive_rl --env FetchReach-v4 -f logs -n 200
+    python -m sb3_contrastive.zoo train_offline --env AntMaze_UMaze-v4 -conf zoo_hyperparams/contrastive_rl_offline.yml
+
+``train_offline`` (see ``sb3_contrastive.zoo.offline``) is ours: rl_zoo3 has no offline training.
 
 rl_zoo3 checks ``--algo`` against ``rl_zoo3.ALGOS`` while it parses its arguments, before any plugin
 could be imported, so ``python -m rl_zoo3.train --algo contrastive_rl`` cannot work by itself.
@@ -20,9 +23,10 @@ from rl_zoo3 import exp_manager, hyperparams_opt, utils
 
 import sb3_contrastive  # noqa: F401  (registers the package's envs)
 from sb3_contrastive.crl import ContrastiveRL
+from sb3_contrastive.zoo.offline import train_offline
 from sb3_contrastive.zoo.samplers import convert_contrastive_rl_params, sample_contrastive_rl_params
 
-COMMANDS = ("train", "enjoy", "record_video")
+COMMANDS = ("train", "enjoy", "record_video", "train_offline")
 ALGO = "contrastive_rl"
 
 
@@ -53,7 +57,9 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit("rl_zoo3 ships no contrastive_rl hyperparameters: pass -conf zoo_hyperparams/contrastive_rl.yml")
     register()
     sys.argv = [f"sb3_contrastive.zoo {command}", *arguments]
-    if command == "train":
+    if command == "train_offline":
+        train_offline(arguments)
+    elif command == "train":
         from rl_zoo3.train import train
 
         train()
