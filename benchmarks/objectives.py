@@ -45,13 +45,17 @@ def write_report(env_ids: list[str], losses: list[str]) -> str:
     for env_id in env_ids:
         fig, ax = plt.subplots(figsize=(6, 3.6))
         for loss in losses:
-            summaries = [json.loads(p.read_text()) for p in sorted((RESULTS / env_id.replace("/", "_") / loss).glob("seed_*/summary.json"))]
+            summaries = [
+                json.loads(p.read_text())
+                for p in sorted((RESULTS / env_id.replace("/", "_") / loss).glob("seed_*/summary.json"))
+            ]
             if not summaries:
                 continue
             final, any_step = [s["success_final"] for s in summaries], [s["success_any"] for s in summaries]
             seconds = [s["train_seconds"] for s in summaries]
             lines.append(
-                f"| {env_id} | {loss} | {len(summaries)} | {summaries[0]['steps']} | {np.mean(final):.2f} ± {np.std(final):.2f} "
+                f"| {env_id} | {loss} | {len(summaries)} | {summaries[0]['steps']} "
+                f"| {np.mean(final):.2f} ± {np.std(final):.2f} "
                 f"| {np.mean(any_step):.2f} ± {np.std(any_step):.2f} | {np.mean(seconds):.0f} |"
             )
             curves = np.array([s["curve_success_any"] for s in summaries])

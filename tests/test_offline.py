@@ -103,13 +103,15 @@ def test_offline_without_env_then_online(tmp_path, episodes):
 
 
 @pytest.mark.slow
-def test_offline_contrastive_rl_beats_behaviour_cloning():
+def test_offline_contrastive_rl_beats_behaviour_cloning(tmp_path, monkeypatch):
     """
     Random-walk data from 50-step PointReach episodes; the test asks to reach goals within 20 steps.
     Goal-conditioned BC reproduces the data's pace (the mean random step towards a future state is
     slow), while offline CRL maximises the discounted chance of reaching the goal, so it moves at full speed.
     """
-    episodes = collect_episodes(gym.make(ENV_ID), 200, seed=0)
+    pytest.importorskip("minari")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    save_episodes_minari("pointreach/random-v0", collect_episodes(gym.make(ENV_ID), 200, seed=0), gym.make(ENV_ID))
     success = {}
     for name, bc_coef in (("crl", 0.05), ("bc", 1.0)):
         # Table 3's choices (future goals for the actor, twin critics, repr_dim 16), at the online width for speed.
@@ -117,7 +119,7 @@ def test_offline_contrastive_rl_beats_behaviour_cloning():
             "MultiInputPolicy", gym.make(ENV_ID), batch_size=256, random_goal_fraction=0.0, bc_coef=bc_coef,
             buffer_size=100_000, policy_kwargs=dict(n_critics=2, repr_dim=16), seed=0, device="cpu",
         )  # fmt: skip
-        model.load_dataset(episodes)
+        model.load_dataset("pointreach/random-v0")
         model.learn_offline(2_000)
         success[name] = evaluate_success(model, TimeLimit(PointReachEnv(), 20), n_eval_episodes=100)["success_any"]
     # Measured at 2,000 steps: CRL 0.92 / 0.91 and BC 0.44 / 0.44 (seeds 0 / 1); at 3,000, 0.96-0.99 vs 0.33-0.40.

@@ -36,12 +36,16 @@ def test_residual_tower_rejects_uneven_widths():
 
 
 def test_representation_options():
-    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, "policy_kwargs": dict(
-        net_arch=[16], repr_dim=4, normalize_repr=True)})
+    model = ContrastiveRL(
+        "MultiInputPolicy", make_point_env(), **{**FAST, "policy_kwargs": dict(net_arch=[16], repr_dim=4, normalize_repr=True)}
+    )
     goals = {"desired_goal": th.rand(7, 2)}
     assert th.allclose(model.critic.psi(goals).norm(dim=-1), th.ones(1, 7), atol=1e-5)
-    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, "policy_kwargs": dict(
-        net_arch=[16], repr_dim=4, repr_activation_fn=nn.Tanh)})
+    model = ContrastiveRL(
+        "MultiInputPolicy",
+        make_point_env(),
+        **{**FAST, "policy_kwargs": dict(net_arch=[16], repr_dim=4, repr_activation_fn=nn.Tanh)},
+    )
     assert model.critic.psi({"desired_goal": 100 * th.randn(7, 2)}).abs().max() <= 1.0
 
 

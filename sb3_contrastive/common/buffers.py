@@ -197,7 +197,8 @@ class EpisodicGoalBuffer(BaseBuffer):
         n_states = len(actions) + 1
         if n_states > self.buffer_size:
             raise ValueError(
-                f"An episode of {n_states} states does not fit in the {self.buffer_size} rows each env has: increase buffer_size."
+                f"An episode of {n_states} states does not fit in the {self.buffer_size} rows each env has: "
+                "increase buffer_size."
             )
         _check_finite(observations, actions)
         if self.current_states[env_idx] > 0:

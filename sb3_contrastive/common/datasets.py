@@ -65,8 +65,8 @@ def save_episodes_minari(dataset_id: str, episodes: Iterable[Episode], env: gym.
         (``algorithm_name``, ``author``, ``description``, ...)
     :return: The ``minari.MinariDataset``
     """
-    import minari  # noqa: PLC0415 (an optional dependency: the ``offline`` extra)
-    from minari.data_collector import EpisodeBuffer  # noqa: PLC0415
+    import minari
+    from minari.data_collector import EpisodeBuffer
 
     buffers = []
     for index, episode in enumerate(episodes):
@@ -180,5 +180,6 @@ def check_episode(episode: Episode, observation_space: spaces.Dict, action_space
         )
     if not (np.all(episode.actions >= action_space.low - 1e-6) and np.all(episode.actions <= action_space.high + 1e-6)):
         raise ValueError(
-            f"The dataset holds actions outside the action space [{action_space.low}, {action_space.high}]: store the actions the env executed (clipped to its bounds)."
+            f"The dataset holds actions outside the action space [{action_space.low}, {action_space.high}]: "
+            "store the actions the env executed (clipped to its bounds)."
         )

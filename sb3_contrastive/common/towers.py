@@ -54,7 +54,8 @@ def create_tower(
         width, *rest = net_arch
         if any(size != width for size in rest) or len(rest) % residual_block_size != 0:
             raise ValueError(
-                f"Residual towers need hidden layers of one width, 1 + a multiple of residual_block_size={residual_block_size} "
+                "Residual towers need hidden layers of one width, 1 + a multiple of "
+                f"residual_block_size={residual_block_size} "
                 f"of them (e.g. [256] * 9 for 2 blocks of 4), got net_arch={net_arch}."
             )
         layers += _dense(input_dim, width, activation_fn, layer_norm)

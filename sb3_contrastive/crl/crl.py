@@ -205,7 +205,8 @@ class ContrastiveRL(OffPolicyAlgorithm):
         buffer_class = self.replay_buffer_class or EpisodicGoalBuffer
         if not issubclass(buffer_class, EpisodicGoalBuffer):
             raise TypeError(
-                f"ContrastiveRL samples whole episodes: replay_buffer_class must subclass EpisodicGoalBuffer, got {buffer_class}."
+                "ContrastiveRL samples whole episodes: replay_buffer_class must subclass EpisodicGoalBuffer, "
+                f"got {buffer_class}."
             )
         buffer_kwargs = {
             "gamma": self.gamma,

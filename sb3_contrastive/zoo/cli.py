@@ -21,7 +21,7 @@ import gymnasium_robotics
 import rl_zoo3
 from rl_zoo3 import exp_manager, hyperparams_opt, utils
 
-import sb3_contrastive  # noqa: F401  (registers the package's envs)
+import sb3_contrastive  # registers the package's envs; also put into rl_zoo3's yaml namespaces below
 from sb3_contrastive.crl import ContrastiveRL
 from sb3_contrastive.zoo.offline import train_offline
 from sb3_contrastive.zoo.samplers import convert_contrastive_rl_params, sample_contrastive_rl_params

@@ -49,7 +49,9 @@ def train_offline(argv: list[str]) -> Path:
     :param argv: Command-line arguments (see the module's help)
     :return: The run folder
     """
-    parser = argparse.ArgumentParser("sb3_contrastive.zoo train_offline", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        "sb3_contrastive.zoo train_offline", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--env", required=True, help="env id, also the yaml entry")
     parser.add_argument("-conf", "--conf-file", required=True, help="yaml file of offline entries")
     parser.add_argument("--dataset", default=None, help="local Minari dataset id or .npz file (default: the entry's)")
@@ -61,7 +63,9 @@ def train_offline(argv: list[str]) -> Path:
     parser.add_argument("-tb", "--tensorboard-log", default=None)
     parser.add_argument("--device", default="auto")
     parser.add_argument("--progress", action="store_true", help="show a progress bar")
-    parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides, e.g. batch_size:256")
+    parser.add_argument(
+        "-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides, e.g. batch_size:256"
+    )
     args = parser.parse_args(argv)
 
     entry = read_entry(args.conf_file, args.env, args.hyperparams)
@@ -73,9 +77,13 @@ def train_offline(argv: list[str]) -> Path:
     env_name = args.env.replace("/", "-")
     run = algo_folder / f"{env_name}_{get_latest_run_id(str(algo_folder), args.env) + 1}"
     (run / env_name).mkdir(parents=True, exist_ok=True)
-    (run / env_name / "config.yml").write_text(yaml.dump({**entry, "policy_kwargs": repr(entry.get("policy_kwargs", {})), "dataset": str(dataset)}))
+    (run / env_name / "config.yml").write_text(
+        yaml.dump({**entry, "policy_kwargs": repr(entry.get("policy_kwargs", {})), "dataset": str(dataset)})
+    )
 
-    monitor_kwargs = eval(entry["monitor_kwargs"]) if isinstance(entry.get("monitor_kwargs"), str) else entry.get("monitor_kwargs", {})
+    monitor_kwargs = (
+        eval(entry["monitor_kwargs"]) if isinstance(entry.get("monitor_kwargs"), str) else entry.get("monitor_kwargs", {})
+    )
     hyperparams = {key: value for key, value in entry.items() if key not in ENTRY_ONLY}
     model = ContrastiveRL(
         entry.get("policy", "MultiInputPolicy"),
@@ -90,7 +98,13 @@ def train_offline(argv: list[str]) -> Path:
     callback = None
     if args.eval_freq > 0:
         eval_env = Monitor(gym.make(args.env), **monitor_kwargs)
-        callback = EvalCallback(eval_env, eval_freq=args.eval_freq, n_eval_episodes=args.eval_episodes, log_path=str(run), best_model_save_path=str(run))
+        callback = EvalCallback(
+            eval_env,
+            eval_freq=args.eval_freq,
+            n_eval_episodes=args.eval_episodes,
+            log_path=str(run),
+            best_model_save_path=str(run),
+        )
     model.learn_offline(n_timesteps, callback=callback, tb_log_name=f"{env_name}_offline", progress_bar=args.progress)
     model.save(run / env_name)
     print(f"Saved the model to {run / env_name}.zip")

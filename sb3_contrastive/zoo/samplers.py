@@ -4,7 +4,7 @@ from typing import Any
 
 import optuna
 
-from sb3_contrastive.common.losses import INFONCE_DIRECTIONS
+from sb3_contrastive.crl.crl import CRITIC_LOSSES
 
 NET_ARCH = {"small": [64, 64], "medium": [256, 256], "big": [512, 512]}
 
@@ -43,7 +43,7 @@ def sample_contrastive_rl_params(
         "batch_size_pow": trial.suggest_int("batch_size_pow", 6, 10),
         "repr_dim_pow": trial.suggest_int("repr_dim_pow", 3, 7),
         "net_arch": trial.suggest_categorical("net_arch", list(NET_ARCH)),
-        "loss": trial.suggest_categorical("loss", ["nce", *INFONCE_DIRECTIONS]),
+        "loss": trial.suggest_categorical("loss", list(CRITIC_LOSSES)),
         "random_goal_fraction": trial.suggest_float("random_goal_fraction", 0.0, 1.0),
     }
     return convert_contrastive_rl_params(params)
