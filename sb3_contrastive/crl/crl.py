@@ -257,7 +257,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
         self._update_learning_rate(optimizers)
         actor_params = list(self.actor.parameters())
         next_state_fraction = {"c_learning": 1.0, "nce+c_learning": (1 - self.gamma) / (2 - self.gamma)}.get(self.loss, 0.0)
-        critic_losses, actor_losses, log_probs, ent_coefs, kept = [], [], [], [], []
+        critic_losses, actor_losses, log_probs, ent_coefs, kept, td_weights = [], [], [], [], [], []
 
         for _ in range(gradient_steps):
             data = self.replay_buffer.sample(
@@ -281,7 +281,8 @@ class ContrastiveRL(OffPolicyAlgorithm):
             # Random goals: row i takes the goal of row i - 1.
             random_goals, random_psi = data.goals.roll(1, dims=0), psi.detach().roll(1, dims=1)
             if self.loss in TD_LOSSES:
-                critic_loss = self._td_loss(data, logits, random_goals)
+                critic_loss, weights = self._td_loss(data, logits, random_goals)
+                td_weights.append(weights.mean())
             elif self.loss == "nce":
                 critic_loss = nce_loss(logits)
             else:
@@ -330,6 +331,8 @@ class ContrastiveRL(OffPolicyAlgorithm):
         self._n_updates += gradient_steps
         if kept:
             self.logger.record("train/relabel_kept_fraction", float(np.mean(kept)))
+        if td_weights:
+            self.logger.record("train/c_learning_weight", th.stack(td_weights).mean().item())
         if not critic_losses:
             return
         critic_loss_mean = th.stack(critic_losses).mean().item()
@@ -345,8 +348,10 @@ class ContrastiveRL(OffPolicyAlgorithm):
         self.logger.record("train/ent_coef", th.stack(ent_coefs).mean().item())
         self._record_logits(logits.detach())
 
-    def _td_loss(self, data: GoalReplayBufferSamples, logits: th.Tensor, random_goals: th.Tensor) -> th.Tensor:
-        """C-learning's loss (alone or with NCE): the diagonal positives and one random goal per row."""
+    def _td_loss(
+        self, data: GoalReplayBufferSamples, logits: th.Tensor, random_goals: th.Tensor
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """C-learning's loss (alone or with NCE) on the diagonal positives and one random goal per row, and its TD weights."""
         assert self.critic_target is not None and data.next_observations is not None
         with th.no_grad():
             next_states = self.policy.state(data.next_observations)
@@ -355,14 +360,14 @@ class ContrastiveRL(OffPolicyAlgorithm):
             next_psi = self.critic_target.psi({self.policy.goal_key: random_goals})
             weights = c_learning_weights(self.critic_target.logits(next_phi, next_psi, pairwise=False))
         rows = th.arange(logits.shape[-1], device=logits.device)
-        self.logger.record("train/c_learning_weight", weights.mean().item())
-        return c_learning_loss(
+        loss = c_learning_loss(
             logits.diagonal(dim1=1, dim2=2),
             logits[:, rows, rows.roll(1)],
             weights,
             self.gamma,
             add_mc=self.loss == "nce+c_learning",
         )
+        return loss, weights
 
     def _filter_relabelled(self, data: GoalReplayBufferSamples) -> GoalReplayBufferSamples:
         """Keep the rows whose action is about as likely under the relabelled goal as under the commanded one."""
