@@ -31,6 +31,12 @@ def test_every_yaml_entry_trains(tmp_path, env_id):
     assert (run / f"{env_id.replace('/', '-')}.zip").exists() or list(run.glob("*.zip")), sorted(run.iterdir())
 
 
+def test_every_registered_env_has_a_yaml_entry():
+    from sb3_contrastive.envs import ENVS
+
+    assert set(ENVS) <= set(yaml.safe_load(CONF.read_text()))
+
+
 @pytest.mark.slow
 def test_yaml_strings_naming_our_classes_resolve(tmp_path):
     conf = tmp_path / "custom.yml"

@@ -40,3 +40,23 @@ sb3_contrastive/PointReach-v0:
   learning_starts: 1000
   batch_size: 128
   policy_kwargs: "dict(net_arch=[64, 64], repr_dim=16)"
+
+# The point mazes (state: fast checks; image: the paper's point Spiral11x11 task). 100-step episodes.
+sb3_contrastive/PointSpiral11x11-v0: &point_maze
+  n_timesteps: !!float 2e5
+  policy: 'MultiInputPolicy'
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
+
+sb3_contrastive/PointNineRooms-v0:
+  <<: *point_maze
+
+# Image tasks (Table 2): train-collect interval 64 and a learned entropy coefficient (target -dim(a)).
+sb3_contrastive/PointSpiral11x11Image-v0: &point_maze_image
+  <<: *point_maze
+  n_timesteps: !!float 1e6
+  train_freq: 64
+  gradient_steps: 64
+  ent_coef: 'auto'
+
+sb3_contrastive/PointNineRoomsImage-v0:
+  <<: *point_maze_image

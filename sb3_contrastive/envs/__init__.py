@@ -2,12 +2,27 @@
 
 from gymnasium.envs.registration import register, registry
 
+from sb3_contrastive.envs.point_maze import MAZES, PointMazeEnv
 from sb3_contrastive.envs.point_reach import PointReachEnv
 
-# A string entry point, so that the spec serialises (Minari datasets store it).
-if "sb3_contrastive/PointReach-v0" not in registry:
-    register(
-        "sb3_contrastive/PointReach-v0", entry_point="sb3_contrastive.envs.point_reach:PointReachEnv", max_episode_steps=50
-    )
+# String entry points, so that the specs serialise (Minari datasets store them).
+ENVS = {
+    "sb3_contrastive/PointReach-v0": ("sb3_contrastive.envs.point_reach:PointReachEnv", {}, 50),
+    "sb3_contrastive/PointSpiral11x11-v0": ("sb3_contrastive.envs.point_maze:PointMazeEnv", {"maze": "spiral11x11"}, 100),
+    "sb3_contrastive/PointSpiral11x11Image-v0": (
+        "sb3_contrastive.envs.point_maze:PointMazeEnv",
+        {"maze": "spiral11x11", "image": True},
+        100,
+    ),
+    "sb3_contrastive/PointNineRooms-v0": ("sb3_contrastive.envs.point_maze:PointMazeEnv", {"maze": "nine_rooms"}, 100),
+    "sb3_contrastive/PointNineRoomsImage-v0": (
+        "sb3_contrastive.envs.point_maze:PointMazeEnv",
+        {"maze": "nine_rooms", "image": True},
+        100,
+    ),
+}
+for env_id, (entry_point, kwargs, max_episode_steps) in ENVS.items():
+    if env_id not in registry:
+        register(env_id, entry_point=entry_point, kwargs=kwargs, max_episode_steps=max_episode_steps)
 
-__all__ = ["PointReachEnv"]
+__all__ = ["ENVS", "MAZES", "PointMazeEnv", "PointReachEnv"]
