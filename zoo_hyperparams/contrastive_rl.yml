@@ -60,3 +60,9 @@ sb3_contrastive/PointSpiral11x11Image-v0: &point_maze_image
 
 sb3_contrastive/PointNineRoomsImage-v0:
   <<: *point_maze_image
+
+# The paper's ant umaze (700-step episodes, success within 0.5 m).
+sb3_contrastive/AntUMaze-v0:
+  n_timesteps: !!float 1e6
+  policy: 'MultiInputPolicy'
+  monitor_kwargs: "dict(info_keywords=('is_success',))"

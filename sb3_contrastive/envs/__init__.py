@@ -15,6 +15,7 @@ ENVS = {
         100,
     ),
     "sb3_contrastive/PointNineRooms-v0": ("sb3_contrastive.envs.point_maze:PointMazeEnv", {"maze": "nine_rooms"}, 100),
+    "sb3_contrastive/AntUMaze-v0": ("sb3_contrastive.envs.ant_umaze:AntUMazeEnv", {}, 700),
     "sb3_contrastive/PointNineRoomsImage-v0": (
         "sb3_contrastive.envs.point_maze:PointMazeEnv",
         {"maze": "nine_rooms", "image": True},
