@@ -1,0 +1,63 @@
+"""
+Steps per second of every registered env (state, and image with rendering) and of the Fetch tasks, and
+bytes per stored transition of image envs: ContrastiveRL's buffer against SB3's HerReplayBuffer.
+
+    MUJOCO_GL=egl python -m benchmarks.env_speed [--steps 5000] [--out benchmarks/results/env_speed.json]
+"""
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import gymnasium_robotics
+from stable_baselines3 import SAC, HerReplayBuffer
+
+from benchmarks.speed import buffer_nbytes
+from sb3_contrastive import ContrastiveRL
+from sb3_contrastive.envs import ENVS
+
+gym.register_envs(gymnasium_robotics)
+FETCH = ["FetchReach-v4", "FetchPush-v4"]
+
+
+def steps_per_second(env_id: str, n_steps: int) -> float:
+    """:return: random-action env steps per second, resets included"""
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    start = time.perf_counter()
+    for _ in range(n_steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    return n_steps / (time.perf_counter() - start)
+
+
+def image_bytes_per_transition(env_id: str, capacity: int = 10_000) -> dict[str, float]:
+    """:return: bytes per stored transition of both buffers, at equal capacity"""
+    episode = gym.make(env_id).spec.max_episode_steps
+    crl = ContrastiveRL("MultiInputPolicy", gym.make(env_id), buffer_size=capacity, device="cpu")
+    her = SAC("MultiInputPolicy", gym.make(env_id), buffer_size=capacity, replay_buffer_class=HerReplayBuffer, device="cpu")
+    crl_bytes = buffer_nbytes(crl.replay_buffer) / (capacity * episode / (episode + 1))  # T + 1 rows per T transitions
+    her_bytes = buffer_nbytes(her.replay_buffer) / capacity
+    return {"ContrastiveRL": crl_bytes, "SAC+HER": her_bytes, "ratio": crl_bytes / her_bytes}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=5_000)
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/env_speed.json"))
+    args = parser.parse_args()
+    results = {
+        "steps_per_second": {env_id: round(steps_per_second(env_id, args.steps)) for env_id in [*ENVS, *FETCH]},
+        "image_bytes_per_transition": {env_id: image_bytes_per_transition(env_id) for env_id in ENVS if "Image" in env_id},
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=2))
+    print(json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main()
