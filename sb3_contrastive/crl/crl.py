@@ -82,7 +82,8 @@ class ContrastiveRL(OffPolicyAlgorithm):
     :param _init_setup_model: Whether or not to build the network at the creation of the instance
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MultiInputPolicy": MultiInputPolicy}
+    # Image keys get the Nature CNN through CombinedExtractor, so one policy serves state and image tasks.
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MultiInputPolicy": MultiInputPolicy, "CnnPolicy": MultiInputPolicy}
     policy: ContrastivePolicy
     replay_buffer: EpisodicGoalBuffer | None  # type: ignore[assignment]
 
