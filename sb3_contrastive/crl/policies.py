@@ -192,9 +192,10 @@ class ContrastiveCritic(BaseModel):
 
     def psi(self, goals: PyTorchObs) -> th.Tensor:
         """
-        :param goals: Goal observations (the key of ``goal_space``)
+        :param goals: Observations holding the key of ``goal_space`` (other keys are ignored)
         :return: ``(n_critics, B, repr_dim)`` goal representations
         """
+        goals = {key: goals[key] for key in self.goal_space.spaces}  # type: ignore[index]
         features = self.psi_extractor(preprocess_obs(goals, self.goal_space, normalize_images=self.normalize_images))
         return self._represent(self.psi_heads, features)
 
