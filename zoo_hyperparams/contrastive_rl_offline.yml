@@ -19,7 +19,8 @@ AntMaze_UMaze-v4: &antmaze
   buffer_size: 2000000
   random_goal_fraction: 0.0
   bc_coef: 0.05
-  policy_kwargs: "dict(net_arch=[1024, 1024], repr_dim=16, n_critics=2)"
+  # AntMaze keeps the ant's xy out of 'observation' (it is the achieved goal): phi(s, a) needs both.
+  policy_kwargs: "dict(net_arch=[1024, 1024], repr_dim=16, n_critics=2, state_keys=('observation', 'achieved_goal'))"
 
 AntMaze_Medium_Diverse_GR-v4:
   <<: *antmaze
