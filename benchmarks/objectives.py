@@ -38,6 +38,10 @@ def run_job(env_id: str, loss: str, seed: int, steps: int) -> Path:
     return out
 
 
+def _mean_std(values: list[float]) -> str:
+    return f"{np.mean(values):.2f} ± {np.std(values):.2f}" if len(values) > 1 else f"{values[0]:.2f}"
+
+
 def write_report(env_ids: list[str], losses: list[str]) -> str:
     """Aggregate the summaries into a markdown table and one curve plot per task."""
     lines = ["| task | objective | seeds | steps | final success (final step) | final success (any step) | wall time (s) |",
@@ -55,8 +59,7 @@ def write_report(env_ids: list[str], losses: list[str]) -> str:
             seconds = [s["train_seconds"] for s in summaries]
             lines.append(
                 f"| {env_id} | {loss} | {len(summaries)} | {summaries[0]['steps']} "
-                f"| {np.mean(final):.2f} ± {np.std(final):.2f} "
-                f"| {np.mean(any_step):.2f} ± {np.std(any_step):.2f} | {np.mean(seconds):.0f} |"
+                f"| {_mean_std(final)} | {_mean_std(any_step)} | {np.mean(seconds):.0f} |"
             )
             curves = np.array([s["curve_success_any"] for s in summaries])
             mean, std = curves.mean(0), curves.std(0)
