@@ -7,32 +7,18 @@ bytes per stored transition of image envs: ContrastiveRL's buffer against SB3's 
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import gymnasium as gym
 import gymnasium_robotics
 from stable_baselines3 import SAC, HerReplayBuffer
 
-from benchmarks.speed import buffer_nbytes
+from benchmarks.speed import buffer_nbytes, steps_per_second
 from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.envs import ENVS
 
 gym.register_envs(gymnasium_robotics)
 FETCH = ["FetchReach-v4", "FetchPush-v4"]
-
-
-def steps_per_second(env_id: str, n_steps: int) -> float:
-    """:return: random-action env steps per second, resets included"""
-    env = gym.make(env_id)
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    start = time.perf_counter()
-    for _ in range(n_steps):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        if terminated or truncated:
-            env.reset()
-    return n_steps / (time.perf_counter() - start)
 
 
 def image_bytes_per_transition(env_id: str, capacity: int = 10_000) -> dict[str, float]:

@@ -54,9 +54,11 @@ def buffer_nbytes(buffer: Any) -> int:
     return total
 
 
-def bare_env_steps_per_second(n_steps: int) -> float:
-    env = gym.make(ENV_ID)
+def steps_per_second(env_id: str, n_steps: int) -> float:
+    """:return: random-action env steps per second, resets included"""
+    env = gym.make(env_id)
     env.reset(seed=0)
+    env.action_space.seed(0)
     start = time.perf_counter()
     for _ in range(n_steps):
         _, _, terminated, truncated, _ = env.step(env.action_space.sample())
@@ -102,7 +104,7 @@ def main() -> None:
     results["ratios (ContrastiveRL / SAC+HER)"] = {
         key: results["ContrastiveRL"][key] / results["SAC+HER"][key] for key in results["ContrastiveRL"]
     }
-    results["bare env"] = {"env_steps_per_s": bare_env_steps_per_second(5_000)}
+    results["bare env"] = {"env_steps_per_s": steps_per_second(ENV_ID, 5_000)}
     results["machine"] = {"platform": platform.platform(), "cpus": th.get_num_threads(), "torch": th.__version__}  # type: ignore[dict-item]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2))
