@@ -134,12 +134,14 @@ def test_filtered_relabeling_bounds(epsilon, kept):
 
 
 def test_filtered_relabeling_keeps_exactly_the_rows_within_epsilon():
-    model = ContrastiveRL("MultiInputPolicy", make_point_env(), ent_coef=0.5, relabel_epsilon=1.0, **FAST).learn(300)
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), ent_coef=0.5, seed=0, **FAST).learn(300)
     data = model.replay_buffer.sample(256)
-    kept = model._filter_relabelled(data)
     states = model.policy.state(data.observations)
     with th.no_grad():
         gap = (model.actor.log_prob(model.policy.actor_input(states, data.goals), data.actions)
                - model.actor.log_prob(model.policy.actor_input(states, data.observations["desired_goal"]), data.actions)).abs()
-    assert 0 < len(kept.actions) < 256, "the test needs rows on both sides of epsilon"
-    assert th.equal(kept.goals, data.goals[gap <= 1.0])
+    model.relabel_epsilon = float(gap.median())  # rows on both sides of epsilon
+    kept = model._filter_relabelled(data)
+    assert 0 < len(kept.actions) < 256
+    assert th.equal(kept.goals, data.goals[gap <= model.relabel_epsilon])
+    assert th.equal(kept.observations["observation"], data.observations["observation"][gap <= model.relabel_epsilon])
