@@ -25,7 +25,7 @@ from sb3_contrastive.crl.policies import ContrastivePolicy, MultiInputPolicy
 
 SelfContrastiveRL = TypeVar("SelfContrastiveRL", bound="ContrastiveRL")
 
-# The TD objectives, with the fraction of positive goals that are the next state (appendix D).
+# The TD objectives (appendix D): they read the next state and bootstrap from a target critic.
 TD_LOSSES = ("nce+c_learning", "c_learning")
 CRITIC_LOSSES = ("nce", *INFONCE_DIRECTIONS, *TD_LOSSES)
 
