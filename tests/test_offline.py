@@ -76,6 +76,11 @@ def test_bad_datasets_are_clear_errors(episodes, change, message):
         model.load_dataset([change(e) for e in episodes])
 
 
+def test_unknown_dataset_file_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match="not a .npz file"):
+        load_episodes(tmp_path / "data.hdf5")
+
+
 def test_learn_offline_needs_data():
     with pytest.raises(ValueError, match="load_dataset"):
         ContrastiveRL("MultiInputPolicy", make_point_env(), **FAST).learn_offline(10)

@@ -144,6 +144,8 @@ def load_episodes(source: DatasetSource) -> list[Episode]:
     """
     if isinstance(source, str | os.PathLike) and pathlib.Path(source).suffix == ".npz":
         return load_episodes_npz(source)
+    if isinstance(source, os.PathLike):
+        raise ValueError(f"{source} is not a .npz file: pass a .npz of save_episodes_npz, or a Minari dataset id.")
     if isinstance(source, str):
         import minari
 
