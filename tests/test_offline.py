@@ -77,7 +77,7 @@ def test_bad_datasets_are_clear_errors(episodes, change, message):
 
 
 def test_unknown_dataset_file_is_a_clear_error(tmp_path):
-    with pytest.raises(ValueError, match="not a .npz file"):
+    with pytest.raises(ValueError, match=r"not a \.npz file"):
         load_episodes(tmp_path / "data.hdf5")
 
 

@@ -83,7 +83,10 @@ class ContrastiveRL(OffPolicyAlgorithm):
     """
 
     # Image keys get the Nature CNN through CombinedExtractor, so one policy serves state and image tasks.
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MultiInputPolicy": MultiInputPolicy, "CnnPolicy": MultiInputPolicy}
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MultiInputPolicy": MultiInputPolicy,
+        "CnnPolicy": MultiInputPolicy,
+    }
     policy: ContrastivePolicy
     replay_buffer: EpisodicGoalBuffer | None  # type: ignore[assignment]
 
