@@ -1,21 +1,59 @@
-"""Read the shipped ``zoo_hyperparams`` entry of an env into ContrastiveRL keyword arguments."""
+"""Read an rl-zoo entry of an agent (ContrastiveRL's shipped config, or a baseline's) into keyword arguments."""
 
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
+from stable_baselines3 import SAC, TD3, HerReplayBuffer
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.noise import NormalActionNoise
 
-ZOO_FILE = Path(__file__).resolve().parents[1] / "zoo_hyperparams" / "contrastive_rl.yml"
+from sb3_contrastive import ContrastiveRL
+
+ROOT = Path(__file__).resolve().parents[1]
+ZOO_FILE = ROOT / "zoo_hyperparams" / "contrastive_rl.yml"
+# Algorithm name -> (class, rl-zoo hyperparameter file).
+ALGORITHMS: dict[str, tuple[type[BaseAlgorithm], Path]] = {
+    "contrastive_rl": (ContrastiveRL, ZOO_FILE),
+    "sac_her": (SAC, ROOT / "benchmarks" / "baselines" / "sac_her.yml"),
+    "td3_her": (TD3, ROOT / "benchmarks" / "baselines" / "td3_her.yml"),
+}
 # Keys of the rl-zoo format that are not arguments of the algorithm.
 ZOO_ONLY = {"n_timesteps", "policy", "normalize", "env_wrapper", "frame_stack", "n_envs", "callback", "monitor_kwargs"}
+# Yaml strings that rl-zoo evaluates, with the names its entries use.
+EVALUATED = {"policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs"}
 
 
-def load_hyperparams(env_id: str) -> tuple[int, dict[str, Any]]:
+def load_hyperparams(env_id: str, algo: str = "contrastive_rl") -> tuple[int, dict[str, Any]]:
     """
-    :param env_id: An env id with an entry in ``zoo_hyperparams/contrastive_rl.yml``
-    :return: The entry's ``n_timesteps`` and its algorithm keyword arguments
+    :param env_id: An env id with an entry in the algorithm's hyperparameter file
+    :param algo: A key of ``ALGORITHMS``
+    :return: The entry's ``n_timesteps`` and its algorithm keyword arguments; rl-zoo's ``noise_type`` /
+        ``noise_std`` are kept as they are (see ``make_action_noise``)
     """
-    entry = dict(yaml.safe_load(ZOO_FILE.read_text())[env_id])
-    if isinstance(entry.get("policy_kwargs"), str):
-        entry["policy_kwargs"] = eval(entry["policy_kwargs"])  # rl-zoo's convention for yaml policy_kwargs
+    entries = yaml.safe_load(ALGORITHMS[algo][1].read_text())
+    if env_id not in entries:
+        raise KeyError(
+            f"{ALGORITHMS[algo][1].name} has no entry for {env_id}: add one (rl-zoo format) to benchmark {algo} on it."
+        )
+    entry = dict(entries[env_id])
+    for key in EVALUATED & entry.keys():
+        if isinstance(entry[key], str):
+            entry[key] = eval(entry[key], {"HerReplayBuffer": HerReplayBuffer})  # rl-zoo's convention for these keys
     return int(entry["n_timesteps"]), {key: value for key, value in entry.items() if key not in ZOO_ONLY}
+
+
+def make_action_noise(hyperparams: dict[str, Any], n_actions: int) -> dict[str, Any]:
+    """
+    :param hyperparams: Keyword arguments from ``load_hyperparams``
+    :param n_actions: Dimension of the action space
+    :return: The keyword arguments with rl-zoo's ``noise_type: normal`` / ``noise_std`` turned into ``action_noise``
+    """
+    hyperparams = dict(hyperparams)
+    noise_type, noise_std = hyperparams.pop("noise_type", None), hyperparams.pop("noise_std", 0.0)
+    if noise_type is not None:
+        if noise_type != "normal":
+            raise ValueError(f"noise_type {noise_type!r} is not supported by the benchmarks: use 'normal'.")
+        hyperparams["action_noise"] = NormalActionNoise(np.zeros(n_actions), noise_std * np.ones(n_actions))
+    return hyperparams

@@ -1,15 +1,22 @@
 """
-Train ContrastiveRL on one goal env with its shipped hyperparameters (plus overrides), evaluate, save, plot.
+Train one agent on one goal env with its rl-zoo hyperparameters (plus overrides), evaluate, save, plot.
 
-    python -m benchmarks.train_eval --env FetchPush-v4 [--seed 0] [--steps N] [--set loss='"cpc"'] [--out DIR]
+    python -m benchmarks.train_eval --env FetchPush-v4 [--algo contrastive_rl] [--seed 0] [--steps N] \
+        [--set loss='"cpc"'] [--out DIR]
 
-Writes ``model.zip``, ``evaluations.npz``, ``curve.png`` (deterministic success over training) and
-``summary.json`` into ``--out`` (default ``benchmarks/results/<env>/seed_<seed>``).
+``--algo`` is ``contrastive_rl`` (``zoo_hyperparams/contrastive_rl.yml``), ``sac_her`` or ``td3_her``
+(``benchmarks/baselines/``). Writes SB3's ``progress.csv`` and tensorboard events, ``model.zip``,
+``evaluations.npz``, ``curve.png`` (deterministic success over training) and ``summary.json`` (with the
+command and the machine) into ``--out`` (default ``benchmarks/results/<env>/seed_<seed>``).
 """
 
 import argparse
 import ast
 import json
+import os
+import platform
+import shlex
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -21,13 +28,23 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+import torch as th
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
 
-from benchmarks.hyperparams import load_hyperparams
-from sb3_contrastive import ContrastiveRL
+from benchmarks.hyperparams import ALGORITHMS, load_hyperparams, make_action_noise
 from sb3_contrastive.common.evaluation import GoalEvalCallback, evaluate_success
 
 gym.register_envs(gymnasium_robotics)
+
+
+def machine() -> str:
+    """:return: the CPU model, its core count and torch's thread count, for the record of a run"""
+    cpuinfo = Path("/proc/cpuinfo")
+    lines = cpuinfo.read_text().splitlines() if cpuinfo.exists() else []
+    names = [line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")]
+    cpu = names[0] if names else platform.processor() or platform.machine()
+    return f"{cpu}, {os.cpu_count()} cores, torch {th.__version__} ({th.get_num_threads()} threads)"
 
 
 def train_eval(
@@ -38,22 +55,28 @@ def train_eval(
     overrides: dict[str, Any] | None = None,
     eval_freq: int = 2_500,
     eval_episodes: int = 50,
+    algo: str = "contrastive_rl",
 ) -> dict[str, Any]:
     """
-    :param env_id: Env with an entry in ``zoo_hyperparams/contrastive_rl.yml``
+    :param env_id: Env with an entry in the algorithm's hyperparameter file
     :param seed: Seed of the model and (plus 1000) of the evaluation env
     :param out: Output folder
     :param steps: Env steps (default: the yaml's ``n_timesteps``)
     :param overrides: Hyperparameters replacing the yaml's
     :param eval_freq: Env steps between two evaluations
     :param eval_episodes: Deterministic episodes per evaluation
+    :param algo: A key of ``benchmarks.hyperparams.ALGORITHMS``
     :return: The summary also written to ``summary.json``
     """
-    n_timesteps, hyperparams = load_hyperparams(env_id)
+    algorithm_class = ALGORITHMS[algo][0]
+    n_timesteps, hyperparams = load_hyperparams(env_id, algo)
     hyperparams.update(overrides or {})
     steps = steps or n_timesteps
     out.mkdir(parents=True, exist_ok=True)
-    model = ContrastiveRL("MultiInputPolicy", Monitor(gym.make(env_id)), seed=seed, verbose=0, **hyperparams)
+    env = Monitor(gym.make(env_id))
+    hyperparams = make_action_noise(hyperparams, env.action_space.shape[0])
+    model = algorithm_class("MultiInputPolicy", env, seed=seed, verbose=0, device="cpu", **hyperparams)
+    model.set_logger(configure(str(out), ["csv", "tensorboard"]))
     eval_env = Monitor(gym.make(env_id))
     eval_env.reset(seed=seed + 1000)
     callback = GoalEvalCallback(eval_env, eval_freq=eval_freq, n_eval_episodes=eval_episodes, log_path=str(out))
@@ -63,9 +86,11 @@ def train_eval(
     train_seconds = time.perf_counter() - start
     model.save(out / "model")
 
-    final = evaluate_success(ContrastiveRL.load(out / "model"), eval_env, n_eval_episodes=eval_episodes)
+    # SB3 rebuilds a HerReplayBuffer on load and needs the env for it.
+    final = evaluate_success(algorithm_class.load(out / "model", env=eval_env), eval_env, n_eval_episodes=eval_episodes)
     summary = {
         "env": env_id,
+        "algo": algo,
         "seed": seed,
         "steps": steps,
         "overrides": {key: repr(value) for key, value in (overrides or {}).items()},
@@ -75,13 +100,20 @@ def train_eval(
         "curve_success_any": callback.success_any_history,
         "curve_success_final": [float(np.mean(s)) for s in callback.evaluations_successes],
         **final,
+        "command": shlex.join(["python", "-m", "benchmarks.train_eval", *sys.argv[1:]]),
+        "machine": machine(),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
 
     fig, ax = plt.subplots(figsize=(5, 3.2))
     ax.plot(summary["curve_timesteps"], summary["curve_success_any"], marker="o", label="any step")
     ax.plot(summary["curve_timesteps"], summary["curve_success_final"], marker="s", label="final step")
-    ax.set(xlabel="env steps", ylabel="success rate", ylim=(-0.02, 1.02), title=f"ContrastiveRL on {env_id} (seed {seed})")
+    ax.set(
+        xlabel="env steps",
+        ylabel="success rate",
+        ylim=(-0.02, 1.02),
+        title=f"{algorithm_class.__name__} on {env_id} (seed {seed})",
+    )
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
@@ -113,6 +145,7 @@ def main(env_id: str | None = None, results_name: str | None = None, description
     """
     parser = argparse.ArgumentParser(description=description or __doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default=env_id, required=env_id is None)
+    parser.add_argument("--algo", default="contrastive_rl", choices=list(ALGORITHMS))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--steps", type=int, default=None, help="env steps (default: the yaml's n_timesteps)")
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="hyperparameter overrides")
@@ -121,7 +154,9 @@ def main(env_id: str | None = None, results_name: str | None = None, description
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
     out = args.out or Path("benchmarks/results") / (results_name or args.env.replace("/", "_")) / f"seed_{args.seed}"
-    summary = train_eval(args.env, args.seed, out, args.steps, parse_overrides(args.set), args.eval_freq, args.eval_episodes)
+    summary = train_eval(
+        args.env, args.seed, out, args.steps, parse_overrides(args.set), args.eval_freq, args.eval_episodes, args.algo
+    )
     print(
         f"{args.env}: success {summary['success_final']:.2f} (final step), {summary['success_any']:.2f} (any step) over "
         f"{args.eval_episodes} deterministic episodes after {summary['steps']} steps in {summary['train_seconds']:.0f} s; "

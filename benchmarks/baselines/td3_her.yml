@@ -1,0 +1,39 @@
+# SB3 TD3 + HerReplayBuffer, the benchmarks' second baseline, in rl-baselines3-zoo format:
+#   python -m sb3_contrastive.zoo train --algo td3 --env FetchReach-v4 -conf benchmarks/baselines/td3_her.yml
+# The settings of sac_her.yml (rl_zoo3's tuned SAC FetchReach entry: batch 256, gamma 0.95,
+# lr 1e-3, [64, 64], 4 future goals per transition), without its VecNormalize (every agent of the
+# benchmarks sees raw observations). The paper's longer tasks (mazes, push, sawyer, ant) keep
+# gamma 0.99 and the networks of ContrastiveRL's Table 2 ([256, 256]).
+
+FetchReach-v4: &fetch
+  n_timesteps: !!float 2e4
+  policy: 'MultiInputPolicy'
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
+  buffer_size: 1000000
+  # rl_zoo3's TD3 exploration: Gaussian action noise of std 0.1.
+  noise_type: 'normal'
+  noise_std: 0.1
+  batch_size: 256
+  gamma: 0.95
+  learning_rate: !!float 1e-3
+  learning_starts: 1000
+  replay_buffer_class: HerReplayBuffer
+  replay_buffer_kwargs: "dict(goal_selection_strategy='future', n_sampled_goal=4)"
+  policy_kwargs: "dict(net_arch=[64, 64])"
+
+sb3_contrastive/PointReach-v0:
+  <<: *fetch
+
+FetchPush-v4: &long
+  <<: *fetch
+  n_timesteps: !!float 1e6
+  gamma: 0.99
+  learning_rate: !!float 3e-4
+  policy_kwargs: "dict(net_arch=[256, 256])"
+
+sb3_contrastive/PointSpiral11x11-v0:
+  <<: *long
+sb3_contrastive/PointNineRooms-v0:
+  <<: *long
+sb3_contrastive/AntUMaze-v0:
+  <<: *long

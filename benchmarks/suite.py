@@ -1,0 +1,272 @@
+"""
+Benchmark suites: (task, agent, seed) jobs, each an independent ``benchmarks.train_eval`` process with its
+own log folder, fanned out on this machine or a cluster, then aggregated into a table and curve plots.
+
+    python -m benchmarks.suite quick [--seeds 0 1 2] [--workers 2]            # about 30 min on 2 cores
+    python -m benchmarks.suite paper --launcher submitit --slurm-partition cpu  # 1M steps, 5 seeds: a cluster
+    python -m benchmarks.suite objectives                                     # every critic objective
+    python -m benchmarks.suite quick --report                                 # only aggregate what has run
+
+Jobs write ``benchmarks/results/<suite>/<env>/<agent>/seed_<seed>`` (SB3 CSV and tensorboard logs,
+deterministic evaluations, ``summary.json``); a job whose ``summary.json`` exists is not run again.
+``--launcher local`` runs ``--workers`` jobs at once (one torch thread each); ``ray`` submits them to a
+Ray cluster (``--ray-address``, or a local one); ``submitit`` to Slurm (or to local processes where
+there is no Slurm). Workers must see this repository at the same path (a shared file system).
+The report is ``table.md`` (final success mean +- std over seeds, steps, wall time, command, machine)
+and ``curves_<env>.png`` (success over training, mean +- std over seeds) in the suite's folder.
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Iterable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from sb3_contrastive.crl.crl import CRITIC_LOSSES
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+# Agent name -> (algorithm of benchmarks.hyperparams.ALGORITHMS, hyperparameter overrides).
+AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
+    "contrastive_rl": ("contrastive_rl", {}),
+    **{f"contrastive_rl_{loss}": ("contrastive_rl", {"loss": loss}) for loss in CRITIC_LOSSES if loss != "nce"},
+    "sac_her": ("sac_her", {}),
+    "td3_her": ("td3_her", {}),
+}
+
+
+@dataclass(frozen=True)
+class Task:
+    """
+    :param steps: Env steps of each run
+    :param eval_freq: Env steps between two evaluations
+    :param eval_episodes: Deterministic episodes per evaluation
+    :param overrides: Hyperparameters set for every agent on this task (e.g. a shorter warm-up)
+    :param seeds: Seeds of this task (default: the suite's)
+    """
+
+    steps: int
+    eval_freq: int
+    eval_episodes: int = 50
+    overrides: dict[str, Any] = field(default_factory=dict)
+    seeds: tuple[int, ...] | None = None
+
+
+@dataclass(frozen=True)
+class Suite:
+    """
+    :param tasks: Env id -> its budget
+    :param agents: Names of ``AGENTS``
+    :param seeds: Seeds of every (task, agent)
+    """
+
+    tasks: dict[str, Task]
+    agents: list[str]
+    seeds: list[int]
+
+
+QUICK_WARMUP = {"learning_starts": 1_000}
+SUITES = {
+    # About 30 minutes on 2 CPU cores: short budgets, 1,000 random steps instead of 10,000.
+    "quick": Suite(
+        tasks={
+            "FetchReach-v4": Task(8_000, 1_000, eval_episodes=30),
+            "sb3_contrastive/PointSpiral11x11-v0": Task(15_000, 2_500, eval_episodes=30, overrides=QUICK_WARMUP),
+            "sb3_contrastive/PointNineRooms-v0": Task(15_000, 2_500, eval_episodes=30, overrides=QUICK_WARMUP),
+        },
+        agents=["contrastive_rl", "sac_her", "td3_her"],
+        seeds=[0, 1, 2],
+    ),
+    # The paper's state tasks at 1M steps (5 seeds): for a cluster.
+    "paper": Suite(
+        tasks={
+            env_id: Task(1_000_000, 10_000)
+            for env_id in [
+                "FetchReach-v4",
+                "FetchPush-v4",
+                "sb3_contrastive/AntUMaze-v0",
+                "sb3_contrastive/PointSpiral11x11-v0",
+            ]
+        },
+        agents=["contrastive_rl", "contrastive_rl_cpc", "sac_her", "td3_her"],
+        seeds=[0, 1, 2, 3, 4],
+    ),
+    # Every critic objective, same budget (benchmarks/RESULTS.md, "objectives").
+    "objectives": Suite(
+        tasks={
+            "FetchReach-v4": Task(20_000, 2_500),
+            "FetchPush-v4": Task(20_000, 2_500),
+            "sb3_contrastive/PointSpiral11x11-v0": Task(30_000, 2_500, seeds=(0, 1)),
+        },
+        agents=["contrastive_rl", *(f"contrastive_rl_{loss}" for loss in CRITIC_LOSSES if loss != "nce")],
+        seeds=[0],
+    ),
+}
+
+
+@dataclass(frozen=True)
+class Job:
+    """One (task, agent, seed) run of a suite."""
+
+    env_id: str
+    agent: str
+    seed: int
+    task: Task
+    out: Path
+
+    def command(self) -> list[str]:
+        algo, overrides = AGENTS[self.agent]
+        settings = [f"{key}={value!r}" for key, value in {**self.task.overrides, **overrides}.items()]
+        return [
+            sys.executable, "-m", "benchmarks.train_eval", "--env", self.env_id, "--algo", algo, "--seed", str(self.seed),
+            "--steps", str(self.task.steps), "--eval-freq", str(self.task.eval_freq),
+            "--eval-episodes", str(self.task.eval_episodes), "--out", str(self.out), "--set", *settings,
+        ]  # fmt: skip
+
+
+def suite_jobs(suite: Suite, results: Path, seeds: Iterable[int] | None = None) -> list[Job]:
+    """
+    :param suite: The suite
+    :param results: Folder of its runs
+    :param seeds: Seeds of every task (default: each task's, else the suite's)
+    :return: The suite's jobs
+    """
+    return [
+        Job(env_id, agent, seed, task, results / env_id.replace("/", "_") / agent / f"seed_{seed}")
+        for env_id, task in suite.tasks.items()
+        for seed in (seeds or task.seeds or suite.seeds)
+        for agent in suite.agents
+    ]
+
+
+def run_job(job: Job) -> Path:
+    """Run one job in its own process (one torch thread), unless its summary exists; return its folder."""
+    if not (job.out / "summary.json").exists():
+        job.out.mkdir(parents=True, exist_ok=True)
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+        with open(job.out / "stdout.log", "w") as log:
+            subprocess.run(job.command(), check=True, env=env, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
+    return job.out
+
+
+def launch(
+    jobs: list[Job],
+    launcher: str = "local",
+    workers: int = 2,
+    ray_address: str | None = None,
+    slurm: dict[str, Any] | None = None,
+    submitit_folder: Path = RESULTS / "submitit",
+) -> None:
+    """
+    :param jobs: Jobs to run
+    :param launcher: ``local`` (a pool of ``workers`` processes), ``ray`` or ``submitit``
+    :param workers: Jobs run at once by the local launcher
+    :param ray_address: Address of a running Ray cluster (None: start a local one)
+    :param slurm: ``submitit`` executor parameters (``slurm_partition``, ``timeout_min``, ...)
+    :param submitit_folder: Where submitit keeps its job logs
+    """
+    if launcher == "local":
+        with ThreadPoolExecutor(workers) as pool:
+            for out in pool.map(run_job, jobs):
+                print(f"done: {out}", flush=True)
+    elif launcher == "ray":
+        import ray
+
+        if not ray.is_initialized():
+            ray.init(address=ray_address)
+        remote_job = ray.remote(num_cpus=1)(run_job)
+        for out in ray.get([remote_job.remote(job) for job in jobs]):
+            print(f"done: {out}", flush=True)
+    elif launcher == "submitit":
+        import submitit
+
+        executor = submitit.AutoExecutor(folder=submitit_folder)
+        executor.update_parameters(**{"cpus_per_task": 1, "timeout_min": 24 * 60, **(slurm or {})})
+        for future in executor.map_array(run_job, jobs):
+            print(f"done: {future.result()}", flush=True)
+    else:
+        raise ValueError(f"Unknown launcher {launcher!r}: use local, ray or submitit.")
+
+
+def _mean_std(values: list[float]) -> str:
+    return f"{np.mean(values):.2f} ± {np.std(values):.2f}" if len(values) > 1 else f"{values[0]:.2f}"
+
+
+def write_report(suite: Suite, results: Path) -> str:
+    """
+    Aggregate the summaries of a suite into ``table.md`` and one ``curves_<env>.png`` per task.
+
+    :param suite: The suite
+    :param results: Its results folder
+    :return: The markdown table
+    """
+    lines = ["| task | agent | seeds | steps | success (final step) | success (any step) | wall time (s) |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    commands, machines = [], set()
+    for env_id in suite.tasks:
+        fig, ax = plt.subplots(figsize=(6, 3.6))
+        for agent in suite.agents:
+            summaries = [
+                json.loads(p.read_text())
+                for p in sorted((results / env_id.replace("/", "_") / agent).glob("seed_*/summary.json"))
+            ]
+            if not summaries:
+                continue
+            final, any_step = [s["success_final"] for s in summaries], [s["success_any"] for s in summaries]
+            lines.append(
+                f"| {env_id} | {agent} | {len(summaries)} | {summaries[0]['steps']} | {_mean_std(final)} "
+                f"| {_mean_std(any_step)} | {np.mean([s['train_seconds'] for s in summaries]):.0f} |"
+            )
+            commands.append(summaries[0].get("command", ""))
+            machines.update(s["machine"] for s in summaries if "machine" in s)
+            curves = np.array([s["curve_success_any"] for s in summaries])
+            mean, std = curves.mean(0), curves.std(0)
+            ax.plot(summaries[0]["curve_timesteps"], mean, label=f"{agent} ({len(summaries)} seeds)")
+            ax.fill_between(summaries[0]["curve_timesteps"], mean - std, mean + std, alpha=0.15)
+        ax.set(xlabel="env steps", ylabel="success rate (any step)", ylim=(-0.02, 1.02), title=env_id)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(results / f"curves_{env_id.replace('/', '_')}.png", dpi=120)
+        plt.close(fig)
+    if machines:
+        lines += ["", "Machines: " + "; ".join(sorted(machines))]
+    if any(commands):
+        lines += ["", "One job's command per (task, agent), seed aside:", "", *(f"    {c}" for c in commands if c)]
+    table = "\n".join(lines) + "\n"
+    (results / "table.md").write_text(table)
+    return table
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("suite", choices=list(SUITES))
+    parser.add_argument("--seeds", nargs="+", type=int, default=None, help="default: the suite's seeds")
+    parser.add_argument("--launcher", default="local", choices=["local", "ray", "submitit"])
+    parser.add_argument("--workers", type=int, default=2, help="jobs run at once by the local launcher (one core each)")
+    parser.add_argument("--ray-address", default=None, help="a running Ray cluster (default: start a local one)")
+    parser.add_argument("--slurm-partition", default=None, help="Slurm partition of the submitit launcher")
+    parser.add_argument("--report", action="store_true", help="only aggregate the runs that exist")
+    parser.add_argument("--results", type=Path, default=None, help="default: benchmarks/results/<suite>")
+    args = parser.parse_args()
+    suite, results = SUITES[args.suite], args.results or RESULTS / args.suite
+    if not args.report:
+        slurm = {"slurm_partition": args.slurm_partition} if args.slurm_partition else {}
+        jobs = suite_jobs(suite, results, args.seeds)
+        launch(jobs, args.launcher, args.workers, args.ray_address, slurm, results / "submitit")
+    print(write_report(suite, results))
+
+
+if __name__ == "__main__":
+    main()

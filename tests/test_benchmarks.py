@@ -1,0 +1,83 @@
+"""The benchmark runner: suites that name real envs and configs, jobs in their own processes, launchers, the report."""
+
+import json
+
+import gymnasium as gym
+import gymnasium_robotics
+import numpy as np
+import pytest
+
+from benchmarks.hyperparams import ALGORITHMS, load_hyperparams, make_action_noise
+from benchmarks.suite import AGENTS, SUITES, Suite, Task, launch, suite_jobs, write_report
+
+gym.register_envs(gymnasium_robotics)
+TINY = Suite(
+    tasks={"sb3_contrastive/PointReach-v0": Task(600, 300, eval_episodes=3, overrides={"learning_starts": 200})},
+    agents=["contrastive_rl", "sac_her", "td3_her"],
+    seeds=[0, 1],
+)
+
+
+@pytest.mark.parametrize("name", list(SUITES))
+def test_every_suite_names_registered_envs_and_configured_agents(name):
+    suite = SUITES[name]
+    assert set(suite.agents) <= set(AGENTS)
+    for env_id, task in suite.tasks.items():
+        env = gym.make(env_id)
+        for agent in suite.agents:
+            algo, overrides = AGENTS[agent]
+            _, hyperparams = load_hyperparams(env_id, algo)
+            hyperparams = make_action_noise({**hyperparams, **task.overrides, **overrides}, env.action_space.shape[0])
+            # Every entry builds its agent (a small buffer: no training here).
+            ALGORITHMS[algo][0]("MultiInputPolicy", env, **{**hyperparams, "buffer_size": 1_000}, device="cpu")
+
+
+def test_baselines_use_her_with_future_goals_and_td3_gets_gaussian_noise():
+    _, sac = load_hyperparams("FetchReach-v4", "sac_her")
+    assert sac["replay_buffer_class"].__name__ == "HerReplayBuffer"
+    assert sac["replay_buffer_kwargs"] == {"goal_selection_strategy": "future", "n_sampled_goal": 4}
+    _, td3 = load_hyperparams("FetchReach-v4", "td3_her")
+    noise = make_action_noise(td3, 4)["action_noise"]
+    np.testing.assert_allclose(noise._sigma, 0.1)
+    assert "action_noise" not in make_action_noise(sac, 4)
+    with pytest.raises(KeyError, match="has no entry for"):
+        load_hyperparams("CartPole-v1", "sac_her")
+
+
+@pytest.mark.slow
+def test_local_launcher_runs_each_job_in_its_own_folder_once_and_reports(tmp_path):
+    jobs = suite_jobs(TINY, tmp_path)
+    assert len(jobs) == 6 and len({job.out for job in jobs}) == 6
+    launch(jobs, "local", workers=2)
+    for job in jobs:
+        summary = json.loads((job.out / "summary.json").read_text())
+        assert summary["algo"] == AGENTS[job.agent][0] and summary["seed"] == job.seed and summary["steps"] == 600
+        assert len(summary["curve_success_any"]) == 2 and "--algo" in summary["command"] and "cores" in summary["machine"]
+        assert (job.out / "progress.csv").stat().st_size > 0 and list(job.out.glob("events.out.tfevents.*"))
+    stamps = [(job.out / "summary.json").stat().st_mtime for job in jobs]
+    launch(jobs, "local", workers=2)  # finished jobs are not run again
+    assert stamps == [(job.out / "summary.json").stat().st_mtime for job in jobs]
+
+    table = write_report(TINY, tmp_path)
+    rows = [line for line in table.splitlines() if line.startswith("| sb3_contrastive/PointReach-v0")]
+    assert [row.split("|")[2].strip() for row in rows] == TINY.agents and all(row.split("|")[3].strip() == "2" for row in rows)
+    assert (tmp_path / "table.md").read_text() == table and (tmp_path / "curves_sb3_contrastive_PointReach-v0.png").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("launcher", ["submitit", "ray"])
+def test_cluster_launchers_run_a_job(tmp_path, launcher):
+    """Real submitit (its local executor where there is no Slurm) and a real local Ray cluster."""
+    jobs = suite_jobs(Suite(TINY.tasks, ["contrastive_rl"], [3]), tmp_path)
+    if launcher == "ray":
+        import ray
+
+        ray.init(num_cpus=1, include_dashboard=False)
+        try:
+            launch(jobs, "ray")
+        finally:
+            ray.shutdown()
+    else:
+        launch(jobs, "submitit", submitit_folder=tmp_path / "submitit")
+        assert list((tmp_path / "submitit").iterdir())
+    assert json.loads((jobs[0].out / "summary.json").read_text())["seed"] == 3
