@@ -33,6 +33,19 @@ FetchPickAndPlace-v4:
   policy: 'MultiInputPolicy'
   monitor_kwargs: "dict(info_keywords=('is_success',))"
 
+# Image Fetch (64x64 camera images; the goal is an image of the scene at the goal). Image-task settings
+# of Table 2: train-collect interval 64 and a learned entropy coefficient.
+sb3_contrastive/FetchReachImage-v0: &fetch_image
+  n_timesteps: !!float 1e6
+  policy: 'MultiInputPolicy'
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
+  train_freq: 64
+  gradient_steps: 64
+  ent_coef: 'auto'
+
+sb3_contrastive/FetchPushImage-v0:
+  <<: *fetch_image
+
 sb3_contrastive/PointReach-v0:
   n_timesteps: !!float 2e4
   policy: 'MultiInputPolicy'
@@ -66,3 +79,22 @@ sb3_contrastive/AntUMaze-v0:
   n_timesteps: !!float 1e6
   policy: 'MultiInputPolicy'
   monitor_kwargs: "dict(info_keywords=('is_success',))"
+
+# The paper's sawyer tasks on Meta-World v3 (150-step episodes, success within 5 cm).
+sb3_contrastive/SawyerPush-v0: &sawyer
+  n_timesteps: !!float 1e6
+  policy: 'MultiInputPolicy'
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
+
+sb3_contrastive/SawyerBin-v0:
+  <<: *sawyer
+
+# Image tasks (Table 2): train-collect interval 64 and a learned entropy coefficient (target -dim(a)).
+sb3_contrastive/SawyerPushImage-v0: &sawyer_image
+  <<: *sawyer
+  train_freq: 64
+  gradient_steps: 64
+  ent_coef: 'auto'
+
+sb3_contrastive/SawyerBinImage-v0:
+  <<: *sawyer_image

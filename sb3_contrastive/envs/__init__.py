@@ -7,6 +7,8 @@ from sb3_contrastive.envs.point_reach import PointReachEnv
 
 # String entry points, so that the specs serialise (Minari datasets store them).
 ENVS = {
+    "sb3_contrastive/FetchReachImage-v0": ("sb3_contrastive.envs.fetch_image:FetchImageEnv", {"task": "reach"}, 50),
+    "sb3_contrastive/FetchPushImage-v0": ("sb3_contrastive.envs.fetch_image:FetchImageEnv", {"task": "push"}, 50),
     "sb3_contrastive/PointReach-v0": ("sb3_contrastive.envs.point_reach:PointReachEnv", {}, 50),
     "sb3_contrastive/PointSpiral11x11-v0": ("sb3_contrastive.envs.point_maze:PointMazeEnv", {"maze": "spiral11x11"}, 100),
     "sb3_contrastive/PointSpiral11x11Image-v0": (
@@ -16,6 +18,10 @@ ENVS = {
     ),
     "sb3_contrastive/PointNineRooms-v0": ("sb3_contrastive.envs.point_maze:PointMazeEnv", {"maze": "nine_rooms"}, 100),
     "sb3_contrastive/AntUMaze-v0": ("sb3_contrastive.envs.ant_umaze:AntUMazeEnv", {}, 700),
+    "sb3_contrastive/SawyerPush-v0": ("sb3_contrastive.envs.sawyer:SawyerGoalEnv", {"task": "push"}, 150),
+    "sb3_contrastive/SawyerPushImage-v0": ("sb3_contrastive.envs.sawyer:SawyerGoalEnv", {"task": "push", "image": True}, 150),
+    "sb3_contrastive/SawyerBin-v0": ("sb3_contrastive.envs.sawyer:SawyerGoalEnv", {"task": "bin"}, 150),
+    "sb3_contrastive/SawyerBinImage-v0": ("sb3_contrastive.envs.sawyer:SawyerGoalEnv", {"task": "bin", "image": True}, 150),
     "sb3_contrastive/PointNineRoomsImage-v0": (
         "sb3_contrastive.envs.point_maze:PointMazeEnv",
         {"maze": "nine_rooms", "image": True},

@@ -1,0 +1,254 @@
+"""The paper's sawyer tasks on Meta-World v3 (sawyer push, sawyer bin), with state or image observations."""
+
+import atexit
+import weakref
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+# Per task: the Meta-World v3 env, and the free camera of the images (in front of the table, looking back
+# at the robot and down at 45 degrees, framed on the object's and the goals' region).
+TASKS: dict[str, dict[str, Any]] = {
+    "push": {
+        "env_name": "push-v3",
+        "camera": {"lookat": (0.0, 0.7, 0.08), "distance": 0.65, "azimuth": -90.0, "elevation": -45.0},
+    },
+    "bin": {
+        "env_name": "bin-picking-v3",
+        "camera": {"lookat": (0.0, 0.7, 0.05), "distance": 0.75, "azimuth": -90.0, "elevation": -45.0},
+    },
+}
+# The paper's push goals (x, y ranges); z is the puck's resting height. Meta-World, like the paper's code,
+# redraws a goal closer than PUSH_MIN_DISTANCE to the puck (in xy).
+PUSH_GOAL_LOW, PUSH_GOAL_HIGH = np.array([-0.1, 0.5]), np.array([0.1, 0.9])
+PUSH_MIN_DISTANCE = 0.15
+OBJECT_QPOS = slice(9, 12)  # the object's free joint position in Meta-World's qpos (hand joints first)
+# Envs with an open renderer: closed at exit before MuJoCo terminates EGL, which else prints errors.
+_RENDERING: "weakref.WeakSet[SawyerGoalEnv]" = weakref.WeakSet()
+
+
+class SawyerGoalEnv(gym.Env):
+    """
+    A Sawyer arm of Meta-World v3 with the paper's goals: ``task="push"`` pushes a puck to a goal drawn in
+    x in [-0.1, 0.1], y in [0.5, 0.9] (``push-v3``, redrawn closer than 0.15 m to the puck, as Meta-World
+    does); ``task="bin"`` carries a cube towards the other bin, to a goal at a uniform point of the segment
+    from the cube's start to its resting place at the target bin's centre (``bin-picking-v3``). Object
+    starts are Meta-World's ranges; every draw comes from ``self.np_random``, so that ``reset(seed=...)``
+    repeats an episode. The episode goes on after success (the time limit of 150 steps ends it).
+
+    State version: ``observation`` = hand xyz, gripper opening (0 closed, 1 open), object xyz, object
+    quaternion (wxyz), 11 values; ``achieved_goal`` = object xyz; ``desired_goal`` = goal xyz. Positions
+    come from the simulator: the object's body position, and, for the goals, the object's settled start
+    (its height for push, one end of the segment for bin) and the target bin's body. Success is an
+    object within ``distance_threshold`` of the goal (5 cm), reported as ``info["is_success"]``.
+
+    With ``image=True`` all three keys are ``image_size x image_size x 3`` uint8 renderings of a fixed
+    camera: ``observation`` and ``achieved_goal`` the current scene, ``desired_goal`` the scene at reset
+    with the object placed at the goal (the simulator's state is restored exactly afterwards). Sites are
+    not drawn, so Meta-World's goal marker never gives the goal away. A 3-D render does not give the
+    object's position back, so ``compute_reward`` reads it from ``info["achieved_position"]`` and
+    ``info["desired_position"]`` (every step's info has them): a relabelled image goal carries no
+    position, so HER needs the state version.
+
+    :param task: ``"push"`` (sawyer push) or ``"bin"`` (sawyer bin)
+    :param image: Whether observations and goals are images instead of states
+    :param image_size: Side of the images, in pixels
+    :param distance_threshold: Success radius, in metres (5 cm in the paper)
+    :param render_mode: ``"rgb_array"`` (the camera of the images) or None
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 80}  # noqa: RUF012
+
+    def __init__(
+        self,
+        task: str = "push",
+        image: bool = False,
+        image_size: int = 64,
+        distance_threshold: float = 0.05,
+        render_mode: str | None = None,
+    ):
+        if task not in TASKS:
+            raise ValueError(f"Unknown task {task!r}: expected one of {sorted(TASKS)}.")
+        from metaworld.env_dict import ALL_V3_ENVIRONMENTS  # imported here: it registers its own envs
+
+        self.task = task
+        self.image = image
+        self.image_size = image_size
+        self.distance_threshold = distance_threshold
+        self.render_mode = render_mode
+        self.sawyer = ALL_V3_ENVIRONMENTS[TASKS[task]["env_name"]]()
+        self.model, self.data = self.sawyer.model, self.sawyer.data
+        reset_space = self.sawyer._random_reset_space  # object xyz, then Meta-World's goal xyz
+        self._object_low, self._object_high = reset_space.low[:2].copy(), reset_space.high[:2].copy()
+        self._goal_site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "goal")  # -1 in the bin task
+        if image:
+            goal_space = spaces.Box(0, 255, shape=(image_size, image_size, 3), dtype=np.uint8)
+            observation_space = goal_space
+        else:
+            goal_space = spaces.Box(-np.inf, np.inf, shape=(3,), dtype=np.float64)
+            observation_space = spaces.Box(-np.inf, np.inf, shape=(11,), dtype=np.float64)
+        self.observation_space = spaces.Dict(
+            {"observation": observation_space, "achieved_goal": goal_space, "desired_goal": goal_space}
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)  # hand dx, dy, dz; gripper
+        self._renderer: mujoco.Renderer | None = None
+        self._goal = np.zeros(3)
+        self._goal_image = np.zeros((image_size, image_size, 3), dtype=np.uint8)
+
+    def _make_renderer(self) -> mujoco.Renderer:
+        # Offscreen buffers large enough, and no multisampling, shadows or reflections: these cost a
+        # software (CPU) renderer most of its time, for 64 x 64 images.
+        self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, self.image_size)
+        self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, self.image_size)
+        self.model.vis.quality.offsamples = 0
+        renderer = mujoco.Renderer(self.model, self.image_size, self.image_size)
+        if not _RENDERING:  # registered after MuJoCo's own exit handler, so run before it
+            atexit.register(_close_renderers)
+        _RENDERING.add(self)
+        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        for key, value in TASKS[self.task]["camera"].items():
+            setattr(self._camera, key, value)
+        self._scene_option = mujoco.MjvOption()
+        self._scene_option.sitegroup[:] = 0  # no sites: the goal marker, the fingertip markers
+        return renderer
+
+    def render_scene(self) -> np.ndarray:
+        """
+        :return: The camera's image of the current scene, ``image_size x image_size x 3`` uint8
+        """
+        if self._renderer is None:
+            self._renderer = self._make_renderer()
+        self._renderer.update_scene(self.data, camera=self._camera, scene_option=self._scene_option)
+        return self._renderer.render().copy()
+
+    def _render_goal(self) -> np.ndarray:
+        """
+        The scene with the object at the goal; the full simulator state is restored afterwards, exactly.
+        Only the position stage of ``mj_forward`` runs (all that rendering needs): a full ``mj_forward``
+        would also overwrite the solver's warm start, and the next steps would differ by rounding.
+        """
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION  # qpos, qvel, act, mocap, warm start, controls, time, ...
+        state = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, state, spec)
+        self.data.qpos[OBJECT_QPOS] = self._goal
+        mujoco.mj_fwdPosition(self.model, self.data)
+        image = self.render_scene()
+        mujoco.mj_setState(self.model, self.data, state, spec)
+        mujoco.mj_fwdPosition(self.model, self.data)
+        return image
+
+    def object_position(self) -> np.ndarray:
+        """
+        :return: The object's xyz, as the simulator has it
+        """
+        return self.data.body("obj").xpos.copy()
+
+    def _state(self) -> np.ndarray:
+        hand = self.data.body("hand").xpos
+        gripper = np.linalg.norm(self.data.body("rightclaw").xpos - self.data.body("leftclaw").xpos)
+        gripper = np.clip(gripper / 0.1, 0.0, 1.0)  # Meta-World's normalisation: the fingers open ~0.1 m
+        return np.concatenate([hand, [gripper], self.object_position(), self.data.body("obj").xquat])
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        if self.image:
+            current = self.render_scene()
+            return {"observation": current, "achieved_goal": current.copy(), "desired_goal": self._goal_image.copy()}
+        return {"observation": self._state(), "achieved_goal": self.object_position(), "desired_goal": self._goal.copy()}
+
+    def _info(self) -> dict[str, Any]:
+        position = self.object_position()
+        success = bool(np.linalg.norm(position - self._goal) < self.distance_threshold)
+        return {"is_success": success, "achieved_position": position, "desired_position": self._goal.copy()}
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        """
+        Sparse reward, vectorised over leading axes: 0 within the threshold, -1 elsewhere. The image
+        versions take the positions from ``info`` (one dict, or an array or sequence of them).
+        """
+        if self.image:
+            achieved_goal, desired_goal = _from_infos(info, "achieved_position"), _from_infos(info, "desired_position")
+        distance = np.linalg.norm(np.asarray(achieved_goal) - np.asarray(desired_goal), axis=-1)
+        return (distance < self.distance_threshold).astype(np.float64) - 1.0
+
+    def _place_object(self, xy: np.ndarray) -> None:
+        qpos, qvel = self.data.qpos.copy(), self.data.qvel.copy()
+        qpos[OBJECT_QPOS] = [xy[0], xy[1], self.model.qpos0[OBJECT_QPOS][2]]
+        qvel[9:15] = 0.0
+        self.sawyer.set_state(qpos, qvel)
+
+    def _sample_goal(self, start: np.ndarray) -> np.ndarray:
+        if self.task == "push":
+            while True:
+                xy = self.np_random.uniform(PUSH_GOAL_LOW, PUSH_GOAL_HIGH)
+                if np.linalg.norm(xy - start[:2]) >= PUSH_MIN_DISTANCE:
+                    return np.array([xy[0], xy[1], start[2]])
+        target = np.array([*self.data.body("bin_goal").xpos[:2], start[2]])  # both bins' floors are level
+        return start + self.np_random.uniform() * (target - start)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict]:
+        """
+        :param seed: Seed of the object's start and the goal
+        :param options: ``{"object": xy, "goal": xyz}`` to place them by hand (each optional)
+        """
+        super().reset(seed=seed)
+        options = options or {}
+        mujoco.mj_resetData(self.model, self.data)
+        object_xy = self.np_random.uniform(self._object_low, self._object_high)
+        self._place_object(np.asarray(options.get("object", object_xy), dtype=np.float64))
+        self.sawyer._reset_hand()  # 50 steps to Meta-World's start of the hand; the object settles meanwhile
+        mujoco.mj_forward(self.model, self.data)  # positions of the settled state
+        start = self.object_position()
+        goal = self._sample_goal(start)
+        self._goal = np.asarray(options.get("goal", goal), dtype=np.float64).copy()
+        self.sawyer._target_pos = self._goal.copy()
+        if self._goal_site >= 0:  # keep Meta-World's (hidden) marker at the goal
+            self.model.site_pos[self._goal_site] = self._goal
+            mujoco.mj_forward(self.model, self.data)
+        if self.image:
+            self._goal_image = self._render_goal()  # rendered once per episode
+        return self._obs(), self._info()
+
+    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict]:
+        action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        self.sawyer.set_xyz_action(action[:3])  # moves the mocap body the hand is welded to
+        self.sawyer.do_simulation([action[3], -action[3]], n_frames=self.sawyer.frame_skip)
+        mujoco.mj_forward(self.model, self.data)  # positions of the new state, as Meta-World's step does
+        info = self._info()
+        return self._obs(), float(info["is_success"]) - 1.0, False, False, info
+
+    def render(self) -> np.ndarray | None:
+        return self.render_scene() if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        self._close_renderer()
+        self.sawyer.close()
+
+    def _close_renderer(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        _RENDERING.discard(self)
+
+
+def _close_renderers() -> None:
+    for env in list(_RENDERING):
+        env._close_renderer()
+
+
+def _from_infos(info: Any, key: str) -> np.ndarray:
+    """``info[key]`` of one info dict, or stacked over an array or sequence of them (shape ``(..., 3)``)."""
+    infos = np.asarray([info] if isinstance(info, dict) else info, dtype=object)
+    try:
+        values = [item[key] for item in infos.ravel()]
+    except (KeyError, TypeError, IndexError) as error:
+        raise ValueError(
+            f"The image versions' compute_reward reads the positions from info[{key!r}], and got {type(info).__name__}: "
+            "a relabelled image goal carries no position, so use the state version with HER."
+        ) from error
+    return np.asarray(values, dtype=np.float64).reshape(*(() if isinstance(info, dict) else infos.shape), 3)

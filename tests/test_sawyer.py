@@ -1,0 +1,192 @@
+"""The paper's sawyer tasks on Meta-World v3 (push, bin), state and image: spaces, goals, success rule, images, runs."""
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_contrastive import ContrastiveRL
+from sb3_contrastive.envs import ENVS
+from sb3_contrastive.envs.sawyer import SawyerGoalEnv
+
+SAWYER_IDS = [env_id for env_id in ENVS if "Sawyer" in env_id]
+TASKS = ["push", "bin"]
+
+
+@pytest.mark.parametrize("env_id", SAWYER_IDS)
+def test_spaces_checkers_and_time_limit(env_id):
+    env = gym.make(env_id)
+    assert env.spec.max_episode_steps == 150
+    check_env(env.unwrapped)
+    gym_check_env(env.unwrapped, skip_render_check=False)
+    obs, info = env.reset(seed=0)
+    image = env.unwrapped.image
+    shapes = {"observation": (11,), "achieved_goal": (3,), "desired_goal": (3,)}
+    for key, shape in shapes.items():
+        assert obs[key].shape == ((64, 64, 3) if image else shape) and obs[key].dtype == (np.uint8 if image else np.float64)
+        assert env.observation_space[key].contains(obs[key])
+    assert {"is_success", "achieved_position", "desired_position"} <= set(info)
+    if not image:  # observation: hand xyz, gripper opening, object xyz, object quaternion
+        np.testing.assert_array_equal(obs["achieved_goal"], obs["observation"][4:7])
+        np.testing.assert_array_equal(obs["achieved_goal"], info["achieved_position"])
+        np.testing.assert_array_equal(obs["desired_goal"], info["desired_position"])
+    # compute_reward through the wrappers, as HER-style code and SB3's vec envs call it.
+    reward = env.get_wrapper_attr("compute_reward")(obs["achieved_goal"], obs["desired_goal"], info)
+    vec_env = DummyVecEnv([lambda: Monitor(gym.make(env_id))])
+    assert vec_env.env_method("compute_reward", obs["achieved_goal"], obs["desired_goal"], info)[0] == reward
+    assert isinstance(reward, np.float64) and reward == float(info["is_success"]) - 1.0
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_same_seed_same_episode_and_other_seeds_other_goals(task):
+    runs = []
+    for _ in range(2):
+        env = gym.make("sb3_contrastive/SawyerPush-v0" if task == "push" else "sb3_contrastive/SawyerBin-v0")
+        env.action_space.seed(3)
+        obs, _ = env.reset(seed=5)
+        states = [np.concatenate([obs["observation"], obs["desired_goal"]])]
+        for _ in range(10):
+            obs, *_ = env.step(env.action_space.sample())
+            states.append(np.concatenate([obs["observation"], obs["desired_goal"]]))
+        runs.append(np.stack(states))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    goals = [env.reset(seed=seed)[0]["desired_goal"] for seed in range(5)]
+    assert len({tuple(goal) for goal in goals}) == 5
+
+
+def test_push_goals_in_the_papers_range():
+    env = SawyerGoalEnv("push")
+    goals, starts = [], []
+    for seed in range(100):
+        obs, _ = env.reset(seed=seed)
+        goals.append(obs["desired_goal"])
+        starts.append(obs["achieved_goal"])
+    goals, starts = np.array(goals), np.array(starts)
+    assert np.all((-0.1 <= goals[:, 0]) & (goals[:, 0] <= 0.1) & (0.5 <= goals[:, 1]) & (goals[:, 1] <= 0.9))
+    assert goals[:, 0].max() - goals[:, 0].min() > 0.15 and goals[:, 1].max() - goals[:, 1].min() > 0.3  # spread
+    # Meta-World's rule: never closer than 0.15 m to the puck; the goal's height is the resting puck's.
+    assert np.all(np.linalg.norm(goals[:, :2] - starts[:, :2], axis=-1) >= 0.15)
+    np.testing.assert_array_equal(goals[:, 2], starts[:, 2])
+    assert np.all((-0.1 <= starts[:, 0]) & (starts[:, 0] <= 0.1) & (0.6 <= starts[:, 1]) & (starts[:, 1] <= 0.7))
+
+
+def test_bin_goals_on_the_segment_from_the_cube_to_the_target_bin():
+    env = SawyerGoalEnv("bin")
+    target_xy = env.data.body("bin_goal").xpos[:2].copy()
+    fractions = []
+    for seed in range(100):
+        obs, _ = env.reset(seed=seed)
+        start, goal = obs["achieved_goal"], obs["desired_goal"]
+        target = np.array([*target_xy, start[2]])
+        fraction = np.dot(goal - start, target - start) / np.dot(target - start, target - start)
+        np.testing.assert_allclose(goal, start + fraction * (target - start), atol=1e-12)
+        fractions.append(fraction)
+    assert 0.0 <= min(fractions) < 0.1 and 0.9 < max(fractions) <= 1.0
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_success_within_five_centimetres_on_hand_placed_states(task):
+    env = SawyerGoalEnv(task)
+    xy = np.array([0.0, 0.7]) if task == "push" else np.array([0.12, 0.7])  # the bin's cube in the target bin
+    start = env.reset(options={"object": xy})[1]["achieved_position"]
+    for offset, success in ((0.0, True), (0.04, True), (0.06, False)):
+        obs, info = env.reset(options={"object": xy, "goal": start + np.array([offset, 0.0, 0.0])})
+        assert info["is_success"] == success
+        obs, reward, _, _, info = env.step(np.zeros(4, dtype=np.float32))
+        assert info["is_success"] == success and reward == (0.0 if success else -1.0)
+        assert reward == env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+    # Through the simulator: the object moved onto the goal 6 cm away is a success.
+    env.data.qpos[9:12] = obs["desired_goal"]
+    env.data.qvel[9:15] = 0.0
+    mujoco.mj_forward(env.model, env.data)
+    obs, reward, _, _, info = env.step(np.zeros(4, dtype=np.float32))
+    assert info["is_success"] and reward == 0.0
+    assert np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"]) < 0.01
+
+
+def test_compute_reward_batch_equals_per_sample_state_and_image():
+    env = SawyerGoalEnv("push")
+    rng = np.random.default_rng(0)
+    achieved = rng.uniform(-0.1, 0.1, size=(50, 3))
+    desired = achieved + rng.normal(size=(50, 3)) / np.sqrt(3) * rng.uniform(0.0, 0.1, size=(50, 1))
+    truth = (np.linalg.norm(achieved - desired, axis=-1) < 0.05) - 1.0
+    batch = env.compute_reward(achieved, desired, None)
+    assert batch.dtype == np.float64 and 0 < (batch == 0).sum() < 50
+    np.testing.assert_array_equal(batch, truth)
+    np.testing.assert_array_equal([env.compute_reward(a, d, None) for a, d in zip(achieved, desired, strict=True)], truth)
+    # The image version reads the positions from the infos: one dict, an array of them, or a list.
+    image_env = SawyerGoalEnv("push", image=True)
+    infos = [{"achieved_position": a, "desired_position": d} for a, d in zip(achieved, desired, strict=True)]
+    frames = np.zeros((50, 64, 64, 3), dtype=np.uint8)
+    np.testing.assert_array_equal(image_env.compute_reward(frames, frames, np.array(infos)), truth)
+    np.testing.assert_array_equal(image_env.compute_reward(frames, frames, infos), truth)
+    np.testing.assert_array_equal([image_env.compute_reward(frames[0], frames[0], info) for info in infos], truth)
+    with pytest.raises(ValueError, match="state version with HER"):
+        image_env.compute_reward(frames, frames, [{}] * 50)
+    with pytest.raises(ValueError, match="state version with HER"):
+        image_env.compute_reward(frames[0], frames[0], None)
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_goal_image_is_the_scene_at_the_goal_and_restores_the_simulator(task):
+    env = SawyerGoalEnv(task, image=True)
+    obs, info = env.reset(seed=2)
+    assert obs["observation"].shape == obs["desired_goal"].shape == (64, 64, 3) and obs["desired_goal"].dtype == np.uint8
+    assert np.abs(obs["desired_goal"].astype(int) - obs["observation"]).sum() > 0
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    before = np.empty(mujoco.mj_stateSize(env.model, spec))
+    mujoco.mj_getState(env.model, env.data, before, spec)
+    again = env._render_goal()
+    after = np.empty_like(before)
+    mujoco.mj_getState(env.model, env.data, after, spec)
+    np.testing.assert_array_equal(before, after)
+    np.testing.assert_array_equal(again, obs["desired_goal"])
+    np.testing.assert_array_equal(env.render_scene(), obs["observation"])  # derived positions restored too
+    # The image version follows the state version's trajectory exactly, goal rendering and all.
+    state_env = SawyerGoalEnv(task)
+    state_env.reset(seed=2)
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(20, 4)).astype(np.float32)
+    for action in actions:
+        _, _, _, _, info = env.step(action)
+        _, _, _, _, state_info = state_env.step(action)
+        np.testing.assert_array_equal(info["achieved_position"], state_info["achieved_position"])
+    # The goal image is what the camera sees with the object at the goal (hand back at its start).
+    env.reset(seed=2)
+    env.data.qpos[9:12] = info["desired_position"]
+    mujoco.mj_forward(env.model, env.data)
+    np.testing.assert_array_equal(env.render_scene(), obs["desired_goal"])
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_random_policy_success_rate(task):
+    """Recorded in the README (the image versions have the same dynamics and goals)."""
+    env = gym.make("sb3_contrastive/SawyerPush-v0" if task == "push" else "sb3_contrastive/SawyerBin-v0")
+    env.action_space.seed(0)
+    any_step, final = [], []
+    for episode in range(20):
+        _, info = env.reset(seed=episode)
+        reached, done = info["is_success"], False
+        while not done:
+            _, _, terminated, truncated, info = env.step(env.action_space.sample())
+            reached, done = reached or info["is_success"], terminated or truncated
+        any_step.append(reached)
+        final.append(info["is_success"])
+    print(f"{task}: random actions succeed at any step {np.mean(any_step):.2f}, at the final step {np.mean(final):.2f}")
+    assert np.mean(any_step) < 0.5 and np.mean(final) <= np.mean(any_step)
+
+
+@pytest.mark.parametrize("env_id", SAWYER_IDS)
+def test_contrastive_rl_runs_on_every_sawyer_task(env_id):
+    image = "Image" in env_id
+    model = ContrastiveRL(
+        "MultiInputPolicy", gym.make(env_id), learning_starts=200, buffer_size=1_000, batch_size=16, train_freq=64,
+        gradient_steps=2, ent_coef="auto", policy_kwargs=dict(net_arch=[32], repr_dim=8), device="cpu",
+    )  # fmt: skip
+    model.learn(400)
+    assert model._n_updates > 0
+    if image:
+        assert model.replay_buffer.observations["observation"].dtype == np.uint8
