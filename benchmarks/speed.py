@@ -1,12 +1,14 @@
 """
 Speed and memory of ContrastiveRL against SB3's SAC + HerReplayBuffer, measured in one run.
 
-    python -m benchmarks.speed [--steps 4000] [--out benchmarks/results/speed.json]
+    python -m benchmarks.speed [--steps 4000] [--compile] [--out benchmarks/results/speed.json]
 
 Both agents use the same env (FetchReach-v4), batch (256), networks ([256, 256]) and train/gradient
 frequency (16 env steps, then 16 gradient steps). Reported: env steps/s of the whole ``learn`` loop,
 gradient updates/s of ``train``, ``sample()`` calls/s of the buffer, bytes per stored transition at
-equal capacity, and the bare env's steps/s (the floor that physics sets).
+equal capacity, and the bare env's steps/s (the floor that physics sets). ``--compile`` adds a third
+agent, ContrastiveRL with every tower and actor MLP wrapped in ``torch.compile``, and its ratios to the
+plain one.
 """
 
 import argparse
@@ -27,15 +29,31 @@ from sb3_contrastive import ContrastiveRL
 
 gym.register_envs(gymnasium_robotics)
 ENV_ID, EPISODE_STEPS = "FetchReach-v4", 50
-COMMON = dict(batch_size=256, learning_starts=1_000, train_freq=16, gradient_steps=16, buffer_size=1_000_000, seed=0, device="cpu")
+COMMON = dict(
+    batch_size=256, learning_starts=1_000, train_freq=16, gradient_steps=16, buffer_size=1_000_000, seed=0, device="cpu"
+)
 
 
 def make_agents() -> dict[str, BaseAlgorithm]:
-    her = dict(replay_buffer_class=HerReplayBuffer, replay_buffer_kwargs=dict(n_sampled_goal=4, goal_selection_strategy="future"))
+    her = dict(
+        replay_buffer_class=HerReplayBuffer, replay_buffer_kwargs=dict(n_sampled_goal=4, goal_selection_strategy="future")
+    )
     return {
-        "ContrastiveRL": ContrastiveRL("MultiInputPolicy", gym.make(ENV_ID), policy_kwargs=dict(net_arch=[256, 256]), **COMMON),
+        "ContrastiveRL": ContrastiveRL(
+            "MultiInputPolicy", gym.make(ENV_ID), policy_kwargs=dict(net_arch=[256, 256]), **COMMON
+        ),
         "SAC+HER": SAC("MultiInputPolicy", gym.make(ENV_ID), policy_kwargs=dict(net_arch=[256, 256]), **her, **COMMON),
     }
+
+
+def compile_networks(model: ContrastiveRL) -> ContrastiveRL:
+    """:return: ``model`` with its phi / psi heads and actor MLPs wrapped in ``torch.compile`` (inductor)"""
+    for heads in (model.policy.critic.phi_heads, model.policy.critic.psi_heads):
+        for index, head in enumerate(heads):
+            heads[index] = th.compile(head)
+    actor = model.policy.actor
+    actor.latent_pi, actor.mu, actor.log_std = (th.compile(module) for module in (actor.latent_pi, actor.mu, actor.log_std))
+    return model
 
 
 def timed(function: Any, repeats: int) -> float:
@@ -70,10 +88,13 @@ def steps_per_second(env_id: str, n_steps: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=4_000, help="timed env steps of the learn loop, after warm-up")
+    parser.add_argument("--compile", action="store_true", help="also time ContrastiveRL with torch.compile")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/speed.json"))
     args = parser.parse_args()
 
     agents = make_agents()
+    if args.compile:
+        agents["ContrastiveRL (torch.compile)"] = compile_networks(make_agents()["ContrastiveRL"])
     for model in agents.values():
         model.learn(COMMON["learning_starts"] + 2 * EPISODE_STEPS)  # fill past learning_starts; warms up torch
     # Alternate the agents in short rounds, so that a slower phase of a shared machine hits both alike.
@@ -104,6 +125,11 @@ def main() -> None:
     results["ratios (ContrastiveRL / SAC+HER)"] = {
         key: results["ContrastiveRL"][key] / results["SAC+HER"][key] for key in results["ContrastiveRL"]
     }
+    if args.compile:
+        compiled = results["ContrastiveRL (torch.compile)"]
+        results["ratios (torch.compile / plain ContrastiveRL)"] = {
+            key: compiled[key] / results["ContrastiveRL"][key] for key in ("learn_env_steps_per_s", "gradient_updates_per_s")
+        }
     results["bare env"] = {"env_steps_per_s": steps_per_second(ENV_ID, 5_000)}
     results["machine"] = {"platform": platform.platform(), "cpus": th.get_num_threads(), "torch": th.__version__}  # type: ignore[dict-item]
     args.out.parent.mkdir(parents=True, exist_ok=True)

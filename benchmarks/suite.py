@@ -54,6 +54,7 @@ class Task:
     :param eval_episodes: Deterministic episodes per evaluation
     :param overrides: Hyperparameters set for every agent on this task (e.g. a shorter warm-up)
     :param seeds: Seeds of this task (default: the suite's)
+    :param agents: Agents of this task (default: the suite's)
     """
 
     steps: int
@@ -61,6 +62,7 @@ class Task:
     eval_episodes: int = 50
     overrides: dict[str, Any] = field(default_factory=dict)
     seeds: tuple[int, ...] | None = None
+    agents: tuple[str, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -88,16 +90,30 @@ SUITES = {
         agents=["contrastive_rl", "sac_her", "td3_her"],
         seeds=[0, 1, 2],
     ),
-    # The paper's state tasks at 1M steps (5 seeds): for a cluster.
+    # The paper's tasks at 1M steps (5 seeds): for a cluster. The baselines relabel goals with rewards,
+    # which image goals do not give (compute_reward needs the state), so they run on the state tasks only.
     "paper": Suite(
         tasks={
-            env_id: Task(1_000_000, 10_000)
-            for env_id in [
-                "FetchReach-v4",
-                "FetchPush-v4",
-                "sb3_contrastive/AntUMaze-v0",
-                "sb3_contrastive/PointSpiral11x11-v0",
-            ]
+            **{
+                env_id: Task(1_000_000, 10_000)
+                for env_id in [
+                    "FetchReach-v4",
+                    "FetchPush-v4",
+                    "sb3_contrastive/SawyerPush-v0",
+                    "sb3_contrastive/SawyerBin-v0",
+                    "sb3_contrastive/AntUMaze-v0",
+                ]
+            },
+            **{
+                env_id: Task(1_000_000, 10_000, agents=("contrastive_rl", "contrastive_rl_cpc"))
+                for env_id in [
+                    "sb3_contrastive/FetchReachImage-v0",
+                    "sb3_contrastive/FetchPushImage-v0",
+                    "sb3_contrastive/SawyerPushImage-v0",
+                    "sb3_contrastive/SawyerBinImage-v0",
+                    "sb3_contrastive/PointSpiral11x11Image-v0",
+                ]
+            },
         },
         agents=["contrastive_rl", "contrastive_rl_cpc", "sac_her", "td3_her"],
         seeds=[0, 1, 2, 3, 4],
@@ -146,7 +162,7 @@ def suite_jobs(suite: Suite, results: Path, seeds: Iterable[int] | None = None) 
         Job(env_id, agent, seed, task, results / env_id.replace("/", "_") / agent / f"seed_{seed}")
         for env_id, task in suite.tasks.items()
         for seed in (seeds or task.seeds or suite.seeds)
-        for agent in suite.agents
+        for agent in (task.agents or suite.agents)
     ]
 
 
@@ -214,9 +230,9 @@ def write_report(suite: Suite, results: Path) -> str:
     lines = ["| task | agent | seeds | steps | success (final step) | success (any step) | wall time (s) |",
              "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
     commands, machines = [], set()
-    for env_id in suite.tasks:
+    for env_id, task in suite.tasks.items():
         fig, ax = plt.subplots(figsize=(6, 3.6))
-        for agent in suite.agents:
+        for agent in task.agents or suite.agents:
             summaries = [
                 json.loads(p.read_text())
                 for p in sorted((results / env_id.replace("/", "_") / agent).glob("seed_*/summary.json"))

@@ -24,7 +24,7 @@ def test_every_suite_names_registered_envs_and_configured_agents(name):
     assert set(suite.agents) <= set(AGENTS)
     for env_id, task in suite.tasks.items():
         env = gym.make(env_id)
-        for agent in suite.agents:
+        for agent in task.agents or suite.agents:
             algo, overrides = AGENTS[agent]
             _, hyperparams = load_hyperparams(env_id, algo)
             hyperparams = make_action_noise({**hyperparams, **task.overrides, **overrides}, env.action_space.shape[0])

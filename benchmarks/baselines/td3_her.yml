@@ -37,3 +37,7 @@ sb3_contrastive/PointNineRooms-v0:
   <<: *long
 sb3_contrastive/AntUMaze-v0:
   <<: *long
+sb3_contrastive/SawyerPush-v0:
+  <<: *long
+sb3_contrastive/SawyerBin-v0:
+  <<: *long
