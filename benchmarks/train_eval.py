@@ -33,6 +33,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
 
 from benchmarks.hyperparams import ALGORITHMS, load_hyperparams, make_action_noise
+from sb3_contrastive.common.analysis import transfer_representations
 from sb3_contrastive.common.evaluation import GoalEvalCallback, evaluate_success
 
 gym.register_envs(gymnasium_robotics)
@@ -56,6 +57,7 @@ def train_eval(
     eval_freq: int = 2_500,
     eval_episodes: int = 50,
     algo: str = "contrastive_rl",
+    init_from: Path | None = None,
 ) -> dict[str, Any]:
     """
     :param env_id: Env with an entry in the algorithm's hyperparameter file
@@ -66,6 +68,7 @@ def train_eval(
     :param eval_freq: Env steps between two evaluations
     :param eval_episodes: Deterministic episodes per evaluation
     :param algo: A key of ``benchmarks.hyperparams.ALGORITHMS``
+    :param init_from: A ContrastiveRL zip whose phi and psi towers initialise the model (F.4 transfer)
     :return: The summary also written to ``summary.json``
     """
     algorithm_class = ALGORITHMS[algo][0]
@@ -76,6 +79,8 @@ def train_eval(
     env = Monitor(gym.make(env_id))
     hyperparams = make_action_noise(hyperparams, env.action_space.shape[0])
     model = algorithm_class("MultiInputPolicy", env, seed=seed, verbose=0, device="cpu", **hyperparams)
+    if init_from is not None:
+        transfer_representations(model, init_from)
     model.set_logger(configure(str(out), ["csv", "tensorboard"]))
     eval_env = Monitor(gym.make(env_id))
     eval_env.reset(seed=seed + 1000)
@@ -94,6 +99,7 @@ def train_eval(
         "seed": seed,
         "steps": steps,
         "overrides": {key: repr(value) for key, value in (overrides or {}).items()},
+        "init_from": None if init_from is None else str(init_from),
         "train_seconds": round(train_seconds, 1),
         "env_steps_per_second": round(steps / train_seconds, 1),
         "curve_timesteps": callback.evaluations_timesteps,
@@ -151,11 +157,20 @@ def main(env_id: str | None = None, results_name: str | None = None, description
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="hyperparameter overrides")
     parser.add_argument("--eval-freq", type=int, default=2_500)
     parser.add_argument("--eval-episodes", type=int, default=50)
+    parser.add_argument("--init-from", type=Path, default=None, help="a ContrastiveRL zip: initialise phi and psi from it")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
     out = args.out or Path("benchmarks/results") / (results_name or args.env.replace("/", "_")) / f"seed_{args.seed}"
     summary = train_eval(
-        args.env, args.seed, out, args.steps, parse_overrides(args.set), args.eval_freq, args.eval_episodes, args.algo
+        args.env,
+        args.seed,
+        out,
+        args.steps,
+        parse_overrides(args.set),
+        args.eval_freq,
+        args.eval_episodes,
+        args.algo,
+        args.init_from,
     )
     print(
         f"{args.env}: success {summary['success_final']:.2f} (final step), {summary['success_any']:.2f} (any step) over "

@@ -6,9 +6,12 @@ import gymnasium as gym
 import gymnasium_robotics
 import numpy as np
 import pytest
+import torch as th
 
 from benchmarks.hyperparams import ALGORITHMS, load_hyperparams, make_action_noise
 from benchmarks.suite import AGENTS, SUITES, Suite, Task, launch, suite_jobs, write_report
+from benchmarks.train_eval import train_eval
+from sb3_contrastive import ContrastiveRL
 
 gym.register_envs(gymnasium_robotics)
 TINY = Suite(
@@ -81,3 +84,30 @@ def test_cluster_launchers_run_a_job(tmp_path, launcher):
         launch(jobs, "submitit", submitit_folder=tmp_path / "submitit")
         assert list((tmp_path / "submitit").iterdir())
     assert json.loads((jobs[0].out / "summary.json").read_text())["seed"] == 3
+
+
+def test_train_eval_initialises_the_towers_from_a_zip(tmp_path):
+    _, hyperparams = load_hyperparams("sb3_contrastive/PointReach-v0")
+    source = ContrastiveRL(
+        "MultiInputPolicy",
+        gym.make("sb3_contrastive/PointReach-v0"),
+        policy_kwargs=hyperparams["policy_kwargs"],
+        seed=1,
+        device="cpu",
+    )
+    source.save(tmp_path / "source")
+    # No gradient step before the end (learning_starts > steps): the saved towers are the source's.
+    summary = train_eval(
+        "sb3_contrastive/PointReach-v0", 0, tmp_path / "run", steps=200, overrides={"learning_starts": 1_000},
+        eval_freq=100, eval_episodes=2, init_from=tmp_path / "source.zip",
+    )  # fmt: skip
+    model = ContrastiveRL.load(tmp_path / "run" / "model.zip")
+    for part in ("phi_heads", "psi_heads", "psi_extractor"):
+        for key, value in getattr(source.critic, part).state_dict().items():
+            assert th.equal(getattr(model.critic, part).state_dict()[key], value), (part, key)
+    assert summary["init_from"].endswith("source.zip") and len(summary["curve_success_any"]) == 2
+    # Without init_from the towers keep their own initialisation.
+    train_eval("sb3_contrastive/PointReach-v0", 0, tmp_path / "fresh", 200, {"learning_starts": 1_000}, 100, 2)
+    fresh = ContrastiveRL.load(tmp_path / "fresh" / "model.zip")
+    source_phi, fresh_phi = source.critic.phi_heads.state_dict(), fresh.critic.phi_heads.state_dict()
+    assert not all(th.equal(fresh_phi[key], value) for key, value in source_phi.items())

@@ -116,7 +116,10 @@ def transfer_representations(
                 try:
                     getattr(critic, part).load_state_dict(state)
                 except RuntimeError as error:
+                    lines = [line.strip() for line in error.args[0].splitlines()]
+                    causes = [line for line in lines if line.startswith(("size mismatch", "Missing", "Unexpected"))]
+                    reason = (causes or lines)[0]
                     raise ValueError(
-                        f"The {tower} tower of the source does not fit this model ({error.args[0].splitlines()[0]}): "
+                        f"The {tower} tower of the source does not fit this model ({reason}): "
                         "both need the same observation spaces, net_arch, repr_dim and n_critics."
                     ) from error
