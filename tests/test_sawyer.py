@@ -11,6 +11,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.envs import ENVS
+from sb3_contrastive.envs.mujoco_images import goal_info
 from sb3_contrastive.envs.sawyer import SawyerGoalEnv
 
 SAWYER_IDS = [env_id for env_id in ENVS if "Sawyer" in env_id]
@@ -120,8 +121,8 @@ def test_compute_reward_batch_equals_per_sample_state_and_image():
     np.testing.assert_array_equal([env.compute_reward(a, d, None) for a, d in zip(achieved, desired, strict=True)], truth)
     # The image version reads the positions from the infos: one dict, an array of them, or a list.
     image_env = SawyerGoalEnv("push", image=True)
-    infos = [{"achieved_position": a, "desired_position": d} for a, d in zip(achieved, desired, strict=True)]
     frames = np.zeros((50, 64, 64, 3), dtype=np.uint8)
+    infos = [goal_info(frames[0], frames[0], a, d) for a, d in zip(achieved, desired, strict=True)]  # positions, digests
     np.testing.assert_array_equal(image_env.compute_reward(frames, frames, np.array(infos)), truth)
     np.testing.assert_array_equal(image_env.compute_reward(frames, frames, infos), truth)
     np.testing.assert_array_equal([image_env.compute_reward(frames[0], frames[0], info) for info in infos], truth)
@@ -129,6 +130,12 @@ def test_compute_reward_batch_equals_per_sample_state_and_image():
         image_env.compute_reward(frames, frames, [{}] * 50)
     with pytest.raises(ValueError, match="state version with HER"):
         image_env.compute_reward(frames[0], frames[0], None)
+    # A relabelled image goal carries no position: compute_reward refuses it rather than scoring the old goal.
+    obs, info = image_env.reset(seed=0)
+    other_goal = image_env.reset(seed=1)[0]["desired_goal"]
+    assert image_env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info) == float(info["is_success"]) - 1.0
+    with pytest.raises(ValueError, match="relabelled"):
+        image_env.compute_reward(obs["achieved_goal"], other_goal, info)
 
 
 @pytest.mark.parametrize("task", TASKS)

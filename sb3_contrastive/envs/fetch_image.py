@@ -5,7 +5,6 @@ variants of the paper's appendix F.5 (object colour, table colour, initial arm p
 
 from collections.abc import Sequence
 from typing import Any
-from zlib import crc32
 
 import gymnasium as gym
 import mujoco
@@ -13,6 +12,9 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium_robotics.envs.fetch.push import MujocoFetchPushEnv
 from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
+
+from sb3_contrastive.envs import mujoco_images
+from sb3_contrastive.envs.mujoco_images import OffscreenCamera, goal_info, preserved_state, reward_from_info
 
 # A free MuJoCo camera (mjvCamera) in front of the table and to the right of the arm, at table height:
 # it sees the arm, the table and the whole goal workspace (every goal and object position of both
@@ -48,13 +50,6 @@ GRIPPER_ROTATION = np.array([1.0, 0.0, 1.0, 0.0])  # the fixed end-effector orie
 AWAY = np.array([3.0, 3.0, 0.025, 1.0, 0.0, 0.0, 0.0])  # where the block waits, on the floor, while the arm moves
 
 
-def _image_digest(images: np.ndarray) -> np.ndarray:
-    """CRC-32 of each image of a batch (leading axes kept)."""
-    images = np.ascontiguousarray(images, dtype=np.uint8)
-    flat = images.reshape(-1, int(np.prod(images.shape[-3:])))
-    return np.array([crc32(row.tobytes()) for row in flat], dtype=np.int64).reshape(images.shape[:-3])
-
-
 class FetchImageEnv(gym.Env):
     """
     gymnasium-robotics' ``FetchReach-v4`` (``task="reach"``) or ``FetchPush-v4`` (``task="push"``), seen
@@ -64,13 +59,13 @@ class FetchImageEnv(gym.Env):
     are gymnasium-robotics' own: the env holds one of its envs and steps it.
 
     The goal image: after the inner reset has drawn the start and the goal, the scene is placed at the
-    goal and rendered, then the MuJoCo state is restored exactly (``mj_getState`` / ``mj_setState`` with
-    ``mjSTATE_INTEGRATION``: time, qpos, qvel, act, warm start, mocap, controls and applied forces), so
+    goal and rendered, then the MuJoCo state is restored exactly (``mjSTATE_INTEGRATION``: time, qpos,
+    qvel, act, warm start, mocap, controls and applied forces; ``mujoco_images.preserved_state``), so
     the episode starts from the inner reset's state. For reach the gripper is moved to the goal (through
     the mocap weld, as the arm moves, until it is within 1 cm or blocked by the table); for push the
     block is put at the goal and the gripper 6 cm behind it, on the robot's side (the original code also
-    moved the hand to the block). The goal marker (target sphere) and the mocap's helper geoms are hidden,
-    so only the goal image tells where the goal is.
+    moved the hand to the block). The goal marker (target sphere), every other site and the mocap's helper
+    geoms are hidden, so only the goal image tells where the goal is. Images have no shadows or reflections.
 
     ``compute_reward(achieved, desired, info)`` cannot read 3-D positions from a single image: it uses
     ``info["achieved_position"]`` and ``info["desired_position"]`` (gripper or block xyz, goal xyz), which
@@ -140,17 +135,14 @@ class FetchImageEnv(gym.Env):
         self.action_space = self.fetch.action_space
         self._goal_image = np.zeros(image.shape, np.uint8)
         self._image = np.zeros(image.shape, np.uint8)
+        self._camera = OffscreenCamera(self.model, image_size, self.camera_config)  # hides the sites (the goal marker)
 
     # Scene
     # ----------------------------
 
     def _setup_scene(self) -> None:
         model = self.model
-        # Hide the goal marker, the block's site (inside the block) and the mocap's helper geoms.
-        for site in ("target0", "object0"):
-            site_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
-            if site_id >= 0:
-                model.site_rgba[site_id, 3] = 0.0
+        # Hide the mocap's helper geoms (the camera hides the sites: the goal marker, the block's site).
         mocap_body = model.body("robot0:mocap").id
         model.geom_rgba[model.geom_bodyid == mocap_body, 3] = 0.0
         if self.table_rgba is not None:
@@ -159,22 +151,6 @@ class FetchImageEnv(gym.Env):
         if self.object_rgba is not None:
             self._recolour(model.geom("object0").id, self.object_rgba)
 
-        # An offscreen buffer of the image's size, without multisampling (3x faster on a CPU renderer; the
-        # edges are not anti-aliased); the model's settings only count when the renderer is made.
-        visual = (model.vis.global_.offwidth, model.vis.global_.offheight, model.vis.quality.offsamples)
-        model.vis.global_.offwidth = model.vis.global_.offheight = self.image_size
-        model.vis.quality.offsamples = 0
-        self._renderer = mujoco.Renderer(model, self.image_size, self.image_size)
-        model.vis.global_.offwidth, model.vis.global_.offheight, model.vis.quality.offsamples = visual
-        self._camera = mujoco.MjvCamera()
-        self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-        self._camera.lookat[:] = self.camera_config["lookat"]
-        self._camera.distance = self.camera_config["distance"]
-        self._camera.azimuth = self.camera_config["azimuth"]
-        self._camera.elevation = self.camera_config["elevation"]
-
-        self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
-        self._state = np.empty(mujoco.mj_stateSize(model, self._state_spec))
         self._grip_site = model.site("robot0:grip").id
         self._gripper_body = model.body("robot0:gripper_link").id
         if self.task == "push":
@@ -192,8 +168,7 @@ class FetchImageEnv(gym.Env):
 
     def render_image(self) -> np.ndarray:
         """:return: The current scene through the camera, ``image_size x image_size x 3`` uint8"""
-        self._renderer.update_scene(self.data, camera=self._camera)
-        return self._renderer.render().copy()
+        return self._camera.render(self.data)
 
     def gripper_position(self) -> np.ndarray:
         """:return: xyz of the gripper (the grip site)"""
@@ -214,18 +189,14 @@ class FetchImageEnv(gym.Env):
 
     def get_state(self) -> np.ndarray:
         """:return: The MuJoCo integration state (``mjSTATE_INTEGRATION``), a copy"""
-        mujoco.mj_getState(self.model, self.data, self._state, self._state_spec)
-        return self._state.copy()
+        return mujoco_images.get_state(self.model, self.data)
 
     def set_state(self, state: np.ndarray) -> None:
         """
-        :param state: A state of ``get_state``. Derived quantities (positions, contacts) are recomputed
-            with ``mj_forward``; as ``mj_forward`` also rewrites the solver's warm start, the state is set
-            again after it, so that the state, warm start included, is exactly ``state``.
+        :param state: A state of ``get_state``, set exactly, warm start included; derived quantities
+            (positions, contacts) are recomputed (``mujoco_images.set_state``)
         """
-        mujoco.mj_setState(self.model, self.data, state, self._state_spec)
-        mujoco.mj_forward(self.model, self.data)
-        mujoco.mj_setState(self.model, self.data, state, self._state_spec)
+        mujoco_images.set_state(self.model, self.data, state)
 
     def move_gripper(self, target: np.ndarray, tolerance: float = 0.01, max_steps: int = 50) -> None:
         """
@@ -274,18 +245,16 @@ class FetchImageEnv(gym.Env):
         """
         :return: The image of the scene placed at the current goal; the MuJoCo state is left unchanged
         """
-        state = self.get_state()
         goal = self.goal_position
-        if self.task == "reach":
-            self.move_gripper(goal)
-        else:
-            self._set_object_qpos(AWAY)
-            self.move_gripper(np.array([goal[0] - 0.06, goal[1], self.fetch.initial_gripper_xpos[2]]))
-            self._set_object_qpos(np.concatenate([goal[:2], [self.fetch.height_offset], AWAY[3:]]))
-            mujoco.mj_forward(self.model, self.data)
-        image = self.render_image()
-        self.set_state(state)
-        return image
+        with preserved_state(self.model, self.data):
+            if self.task == "reach":
+                self.move_gripper(goal)
+            else:
+                self._set_object_qpos(AWAY)
+                self.move_gripper(np.array([goal[0] - 0.06, goal[1], self.fetch.initial_gripper_xpos[2]]))
+                self._set_object_qpos(np.concatenate([goal[:2], [self.fetch.height_offset], AWAY[3:]]))
+                mujoco.mj_forward(self.model, self.data)
+            return self.render_image()
 
     # Env
     # ----------------------------
@@ -296,13 +265,8 @@ class FetchImageEnv(gym.Env):
 
     def _get_info(self, obs: dict[str, np.ndarray]) -> dict[str, Any]:
         achieved, desired = self.achieved_position(), self.goal_position
-        return {
-            "is_success": bool(self.fetch._is_success(achieved, desired)),
-            "achieved_position": achieved,
-            "desired_position": desired,
-            "achieved_goal_digest": int(_image_digest(obs["achieved_goal"])),
-            "desired_goal_digest": int(_image_digest(obs["desired_goal"])),
-        }
+        success = bool(self.fetch._is_success(achieved, desired))
+        return {"is_success": success, **goal_info(obs["achieved_goal"], obs["desired_goal"], achieved, desired)}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict]:
         super().reset(seed=seed)
@@ -317,8 +281,7 @@ class FetchImageEnv(gym.Env):
         self.fetch.step(action)
         obs = self._get_obs()
         info = self._get_info(obs)
-        reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
-        return obs, reward, False, False, info
+        return obs, float(info["is_success"]) - 1.0, False, False, info
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
         """
@@ -328,34 +291,17 @@ class FetchImageEnv(gym.Env):
         :param desired_goal: Images, ``(..., H, W, 3)``
         :param info: The ``info`` the images came with: one dict, or a sequence / array of dicts (one per image)
         :return: Rewards, of the images' leading shape
+        :raises ValueError: If ``info`` lacks the positions, or the images are not those it came with
         """
-        achieved_goal, desired_goal = np.asarray(achieved_goal), np.asarray(desired_goal)
-        batch_shape = achieved_goal.shape[:-3]
-        infos = [info] if isinstance(info, dict) else list(np.asarray(info, dtype=object).reshape(-1))
-        if not infos or not all(isinstance(i, dict) and "achieved_position" in i and "desired_position" in i for i in infos):
-            raise ValueError(
-                "FetchImageEnv.compute_reward needs the info of each transition (achieved_position, desired_position): "
-                "image goals carry no state"
-            )
-        digests = np.array([[i["achieved_goal_digest"], i["desired_goal_digest"]] for i in infos]).reshape(*batch_shape, 2)
-        if np.any(_image_digest(achieved_goal) != digests[..., 0]) or np.any(_image_digest(desired_goal) != digests[..., 1]):
-            raise ValueError(
-                "The images differ from those the info came with: relabelled image goals carry no state, so "
-                "compute_reward cannot score them (use the state task for reward-based relabelling, e.g. HER)"
-            )
-        achieved = np.array([i["achieved_position"] for i in infos], dtype=np.float64).reshape(*batch_shape, 3)
-        desired = np.array([i["desired_position"] for i in infos], dtype=np.float64).reshape(*batch_shape, 3)
-        distance = np.linalg.norm(achieved - desired, axis=-1)
-        return -(distance >= self.distance_threshold).astype(np.float64)
+        return reward_from_info(achieved_goal, desired_goal, info, self.distance_threshold)
 
     def render(self) -> np.ndarray | None:
         """:return: The current image (``render_mode="rgb_array"``)"""
         return self._image.copy() if self.render_mode == "rgb_array" else None
 
     def close(self) -> None:
-        if getattr(self, "_renderer", None) is not None:
-            self._renderer.close()
-            self._renderer = None
+        if getattr(self, "_camera", None) is not None:
+            self._camera.close()
         self.fetch.close()
 
 

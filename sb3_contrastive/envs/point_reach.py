@@ -28,7 +28,11 @@ class PointReachEnv(gym.Env):
         self._goal = np.zeros(2, dtype=np.float32)
 
     def _obs(self) -> dict[str, np.ndarray]:
-        return {"observation": self._position.copy(), "achieved_goal": self._position.copy(), "desired_goal": self._goal.copy()}
+        return {
+            "observation": self._position.copy(),
+            "achieved_goal": self._position.copy(),
+            "desired_goal": self._goal.copy(),
+        }
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
         """Sparse reward, vectorised over leading axes: 0 within the threshold, -1 elsewhere."""

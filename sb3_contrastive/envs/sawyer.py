@@ -1,13 +1,13 @@
 """The paper's sawyer tasks on Meta-World v3 (sawyer push, sawyer bin), with state or image observations."""
 
-import atexit
-import weakref
 from typing import Any
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
+
+from sb3_contrastive.envs.mujoco_images import OffscreenCamera, goal_info, preserved_state, reward_from_info, sparse_reward
 
 # Per task: the Meta-World v3 env, and the free camera of the images (in front of the table, looking back
 # at the robot and down at 45 degrees, framed on the object's and the goals' region).
@@ -26,8 +26,6 @@ TASKS: dict[str, dict[str, Any]] = {
 PUSH_GOAL_LOW, PUSH_GOAL_HIGH = np.array([-0.1, 0.5]), np.array([0.1, 0.9])
 PUSH_MIN_DISTANCE = 0.15
 OBJECT_QPOS = slice(9, 12)  # the object's free joint position in Meta-World's qpos (hand joints first)
-# Envs with an open renderer: closed at exit before MuJoCo terminates EGL, which else prints errors.
-_RENDERING: "weakref.WeakSet[SawyerGoalEnv]" = weakref.WeakSet()
 
 
 class SawyerGoalEnv(gym.Env):
@@ -50,8 +48,9 @@ class SawyerGoalEnv(gym.Env):
     with the object placed at the goal (the simulator's state is restored exactly afterwards). Sites are
     not drawn, so Meta-World's goal marker never gives the goal away. A 3-D render does not give the
     object's position back, so ``compute_reward`` reads it from ``info["achieved_position"]`` and
-    ``info["desired_position"]`` (every step's info has them): a relabelled image goal carries no
-    position, so HER needs the state version.
+    ``info["desired_position"]`` (every step's info has them). ``info`` also holds a checksum of both
+    images: a relabelled image goal carries no position, so ``compute_reward`` raises if the images are not
+    the ones the ``info`` came with (HER needs the state version).
 
     :param task: ``"push"`` (sawyer push) or ``"bin"`` (sawyer bin)
     :param image: Whether observations and goals are images instead of states
@@ -94,54 +93,25 @@ class SawyerGoalEnv(gym.Env):
             {"observation": observation_space, "achieved_goal": goal_space, "desired_goal": goal_space}
         )
         self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)  # hand dx, dy, dz; gripper
-        self._renderer: mujoco.Renderer | None = None
+        self._camera = OffscreenCamera(self.model, image_size, TASKS[task]["camera"])  # hides the sites
         self._goal = np.zeros(3)
         self._goal_image = np.zeros((image_size, image_size, 3), dtype=np.uint8)
-
-    def _make_renderer(self) -> mujoco.Renderer:
-        # Offscreen buffers large enough, and no multisampling, shadows or reflections: these cost a
-        # software (CPU) renderer most of its time, for 64 x 64 images.
-        self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, self.image_size)
-        self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, self.image_size)
-        self.model.vis.quality.offsamples = 0
-        renderer = mujoco.Renderer(self.model, self.image_size, self.image_size)
-        if not _RENDERING:  # registered after MuJoCo's own exit handler, so run before it
-            atexit.register(_close_renderers)
-        _RENDERING.add(self)
-        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
-        self._camera = mujoco.MjvCamera()
-        self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-        for key, value in TASKS[self.task]["camera"].items():
-            setattr(self._camera, key, value)
-        self._scene_option = mujoco.MjvOption()
-        self._scene_option.sitegroup[:] = 0  # no sites: the goal marker, the fingertip markers
-        return renderer
 
     def render_scene(self) -> np.ndarray:
         """
         :return: The camera's image of the current scene, ``image_size x image_size x 3`` uint8
         """
-        if self._renderer is None:
-            self._renderer = self._make_renderer()
-        self._renderer.update_scene(self.data, camera=self._camera, scene_option=self._scene_option)
-        return self._renderer.render().copy()
+        return self._camera.render(self.data)
 
     def _render_goal(self) -> np.ndarray:
         """
-        The scene with the object at the goal; the full simulator state is restored afterwards, exactly.
-        Only the position stage of ``mj_forward`` runs (all that rendering needs): a full ``mj_forward``
-        would also overwrite the solver's warm start, and the next steps would differ by rounding.
+        The scene with the object at the goal (positions only: all that rendering needs); the simulator's
+        state is restored exactly afterwards, warm start included (``preserved_state``).
         """
-        spec = mujoco.mjtState.mjSTATE_INTEGRATION  # qpos, qvel, act, mocap, warm start, controls, time, ...
-        state = np.empty(mujoco.mj_stateSize(self.model, spec))
-        mujoco.mj_getState(self.model, self.data, state, spec)
-        self.data.qpos[OBJECT_QPOS] = self._goal
-        mujoco.mj_fwdPosition(self.model, self.data)
-        image = self.render_scene()
-        mujoco.mj_setState(self.model, self.data, state, spec)
-        mujoco.mj_fwdPosition(self.model, self.data)
-        return image
+        with preserved_state(self.model, self.data):
+            self.data.qpos[OBJECT_QPOS] = self._goal
+            mujoco.mj_fwdPosition(self.model, self.data)
+            return self.render_scene()
 
     def object_position(self) -> np.ndarray:
         """
@@ -161,20 +131,22 @@ class SawyerGoalEnv(gym.Env):
             return {"observation": current, "achieved_goal": current.copy(), "desired_goal": self._goal_image.copy()}
         return {"observation": self._state(), "achieved_goal": self.object_position(), "desired_goal": self._goal.copy()}
 
-    def _info(self) -> dict[str, Any]:
+    def _info(self, obs: dict[str, np.ndarray]) -> dict[str, Any]:
         position = self.object_position()
         success = bool(np.linalg.norm(position - self._goal) < self.distance_threshold)
+        if self.image:
+            return {"is_success": success, **goal_info(obs["achieved_goal"], obs["desired_goal"], position, self._goal)}
         return {"is_success": success, "achieved_position": position, "desired_position": self._goal.copy()}
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
         """
-        Sparse reward, vectorised over leading axes: 0 within the threshold, -1 elsewhere. The image
-        versions take the positions from ``info`` (one dict, or an array or sequence of them).
+        Sparse reward, vectorised over leading axes: 0 within the threshold, -1 elsewhere (float64). The
+        image versions take the positions from ``info`` (one dict, or an array or sequence of them, one per
+        image), and raise if the images are not those the ``info`` came with (``reward_from_info``).
         """
         if self.image:
-            achieved_goal, desired_goal = _from_infos(info, "achieved_position"), _from_infos(info, "desired_position")
-        distance = np.linalg.norm(np.asarray(achieved_goal) - np.asarray(desired_goal), axis=-1)
-        return (distance < self.distance_threshold).astype(np.float64) - 1.0
+            return reward_from_info(achieved_goal, desired_goal, info, self.distance_threshold)
+        return sparse_reward(achieved_goal, desired_goal, self.distance_threshold)
 
     def _place_object(self, xy: np.ndarray) -> None:
         qpos, qvel = self.data.qpos.copy(), self.data.qvel.copy()
@@ -212,43 +184,21 @@ class SawyerGoalEnv(gym.Env):
             mujoco.mj_forward(self.model, self.data)
         if self.image:
             self._goal_image = self._render_goal()  # rendered once per episode
-        return self._obs(), self._info()
+        obs = self._obs()
+        return obs, self._info(obs)
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict]:
         action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         self.sawyer.set_xyz_action(action[:3])  # moves the mocap body the hand is welded to
         self.sawyer.do_simulation([action[3], -action[3]], n_frames=self.sawyer.frame_skip)
         mujoco.mj_forward(self.model, self.data)  # positions of the new state, as Meta-World's step does
-        info = self._info()
-        return self._obs(), float(info["is_success"]) - 1.0, False, False, info
+        obs = self._obs()
+        info = self._info(obs)
+        return obs, float(info["is_success"]) - 1.0, False, False, info
 
     def render(self) -> np.ndarray | None:
         return self.render_scene() if self.render_mode == "rgb_array" else None
 
     def close(self) -> None:
-        self._close_renderer()
+        self._camera.close()
         self.sawyer.close()
-
-    def _close_renderer(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        _RENDERING.discard(self)
-
-
-def _close_renderers() -> None:
-    for env in list(_RENDERING):
-        env._close_renderer()
-
-
-def _from_infos(info: Any, key: str) -> np.ndarray:
-    """``info[key]`` of one info dict, or stacked over an array or sequence of them (shape ``(..., 3)``)."""
-    infos = np.asarray([info] if isinstance(info, dict) else info, dtype=object)
-    try:
-        values = [item[key] for item in infos.ravel()]
-    except (KeyError, TypeError, IndexError) as error:
-        raise ValueError(
-            f"The image versions' compute_reward reads the positions from info[{key!r}], and got {type(info).__name__}: "
-            "a relabelled image goal carries no position, so use the state version with HER."
-        ) from error
-    return np.asarray(values, dtype=np.float64).reshape(*(() if isinstance(info, dict) else infos.shape), 3)
