@@ -29,7 +29,9 @@ class SuccessTracker:
             self.final_step.append(success)
 
 
-def evaluate_success(model: BaseAlgorithm, env: GymEnv, n_eval_episodes: int = 50, deterministic: bool = True) -> dict[str, float]:
+def evaluate_success(
+    model: BaseAlgorithm, env: GymEnv, n_eval_episodes: int = 50, deterministic: bool = True
+) -> dict[str, float]:
     """
     :param model: The agent to evaluate
     :param env: The env (its ``info`` must hold ``is_success``)
