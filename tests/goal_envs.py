@@ -43,6 +43,51 @@ class RingEnv(gym.Env):
         if self.np_random.random() < self.move_prob:
             self._state = (self._state + (1 if action[0] > 0 else -1)) % self.n_states
         obs = self._obs()
-        return obs, float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], None)), False, False, {
-            "is_success": self._state == self._goal
-        }
+        return (
+            obs,
+            float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], None)),
+            False,
+            False,
+            {"is_success": self._state == self._goal},
+        )
+
+
+def random_policy_success(env_id: str, n_episodes: int) -> tuple[float, float]:
+    """
+    :return: Success of uniformly random actions at any step and at the final step, over episodes
+        seeded ``0 .. n_episodes - 1`` (actions seeded 0)
+    """
+    env = gym.make(env_id)
+    env.action_space.seed(0)
+    any_step, final = [], []
+    for episode in range(n_episodes):
+        _, info = env.reset(seed=episode)
+        reached, done = info["is_success"], False
+        while not done:
+            _, _, terminated, truncated, info = env.step(env.action_space.sample())
+            reached, done = reached or info["is_success"], terminated or truncated
+        any_step.append(reached)
+        final.append(info["is_success"])
+    env.close()
+    print(f"{env_id}: random actions succeed at any step {np.mean(any_step):.2f}, at the final step {np.mean(final):.2f}")
+    return float(np.mean(any_step)), float(np.mean(final))
+
+
+def seeded_rollout(env_id: str, seed: int, action_seed: int, n_steps: int, keys: tuple[str, ...]) -> np.ndarray:
+    """
+    :return: The ``keys`` of every observation of an episode seeded ``seed`` under random actions seeded
+        ``action_seed``, one flattened row per step
+    """
+    env = gym.make(env_id)
+    env.action_space.seed(action_seed)
+    observations = [env.reset(seed=seed)[0]]
+    observations += [env.step(env.action_space.sample())[0] for _ in range(n_steps)]
+    env.close()
+    return np.stack([np.concatenate([np.ravel(obs[key]) for key in keys]) for obs in observations])
+
+
+# A ContrastiveRL small enough to train a few steps on any env in a test.
+TINY_KWARGS: dict[str, Any] = dict(
+    buffer_size=2_000, batch_size=16, train_freq=64, gradient_steps=2, ent_coef="auto",
+    policy_kwargs=dict(net_arch=[32], repr_dim=8), device="cpu",
+)  # fmt: skip

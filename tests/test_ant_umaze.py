@@ -6,6 +6,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env
 
 from sb3_contrastive import ContrastiveRL
+from tests.goal_envs import seeded_rollout
 
 ENV_ID = "sb3_contrastive/AntUMaze-v0"
 
@@ -21,16 +22,7 @@ def test_spaces_checkers_and_time_limit():
 
 
 def test_same_seed_same_episode():
-    runs = []
-    for _ in range(2):
-        env = gym.make(ENV_ID)
-        env.action_space.seed(3)
-        obs, _ = env.reset(seed=5)
-        states = [np.concatenate([obs["observation"], obs["desired_goal"]])]
-        for _ in range(10):
-            obs, *_ = env.step(env.action_space.sample())
-            states.append(np.concatenate([obs["observation"], obs["desired_goal"]]))
-        runs.append(np.stack(states))
+    runs = [seeded_rollout(ENV_ID, seed=5, action_seed=3, n_steps=10, keys=("observation", "desired_goal")) for _ in range(2)]
     np.testing.assert_array_equal(runs[0], runs[1])
 
 

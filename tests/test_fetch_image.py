@@ -12,15 +12,13 @@ import sb3_contrastive.common.robustness as robustness
 from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.common.robustness import evaluate_perturbations
 from sb3_contrastive.envs.fetch_image import AWAY, PERTURBATIONS, FetchImageEnv
+from tests.goal_envs import TINY_KWARGS, random_policy_success
 
 gym.register_envs(gymnasium_robotics)
 
 IDS = {"reach": "sb3_contrastive/FetchReachImage-v0", "push": "sb3_contrastive/FetchPushImage-v0"}
 STATE_IDS = {"reach": "FetchReach-v4", "push": "FetchPush-v4"}
-TINY = dict(
-    learning_starts=100, buffer_size=1_000, batch_size=16, train_freq=64, gradient_steps=2, ent_coef="auto",
-    policy_kwargs=dict(net_arch=[32], repr_dim=8), device="cpu",
-)  # fmt: skip
+TINY = dict(learning_starts=100, **TINY_KWARGS)
 
 
 def changed(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -197,20 +195,8 @@ def test_perturbations_change_the_scene_where_expected():
 @pytest.mark.parametrize("task", list(IDS))
 def test_random_policy_success_rate(task):
     """Recorded in the README (over 200 episodes there; 20 here)."""
-    env = gym.make(IDS[task])
-    env.action_space.seed(0)
-    any_step, final = [], []
-    for episode in range(20):
-        _, info = env.reset(seed=episode)
-        reached, done = info["is_success"], False
-        while not done:
-            _, _, terminated, truncated, info = env.step(env.action_space.sample())
-            reached, done = reached or info["is_success"], terminated or truncated
-        any_step.append(reached)
-        final.append(info["is_success"])
-    print(f"{IDS[task]}: random actions succeed at any step {np.mean(any_step):.2f}, at the final step {np.mean(final):.2f}")
-    assert np.mean(any_step) < 0.5 and np.mean(final) < 0.5
-    env.close()
+    any_step, final = random_policy_success(IDS[task], 20)
+    assert any_step < 0.5 and final < 0.5
 
 
 @pytest.mark.slow

@@ -8,6 +8,7 @@ from stable_baselines3.common.env_checker import check_env
 
 from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.envs import ENVS, MAZES, PointMazeEnv
+from tests.goal_envs import TINY_KWARGS, random_policy_success, seeded_rollout
 
 MAZE_IDS = [env_id for env_id in ENVS if "Point" in env_id and "Reach" not in env_id]
 
@@ -27,13 +28,7 @@ def test_spaces_checkers_and_time_limit(env_id):
 
 @pytest.mark.parametrize("env_id", MAZE_IDS)
 def test_same_seed_same_episode(env_id):
-    runs = []
-    for _ in range(2):
-        env = gym.make(env_id)
-        env.action_space.seed(1)
-        observations = [env.reset(seed=7)[0]["achieved_goal"]]
-        observations += [env.step(env.action_space.sample())[0]["achieved_goal"] for _ in range(20)]
-        runs.append(np.stack(observations))
+    runs = [seeded_rollout(env_id, seed=7, action_seed=1, n_steps=20, keys=("achieved_goal",)) for _ in range(2)]
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
@@ -100,28 +95,14 @@ def test_goal_image_is_the_scene_with_the_point_at_the_goal():
 @pytest.mark.parametrize("env_id", ["sb3_contrastive/PointSpiral11x11-v0", "sb3_contrastive/PointNineRooms-v0"])
 def test_random_policy_success_rate(env_id):
     """Recorded in the README: the radius (2 cells) counts ~1/3 of random episodes, but rarely at the final step."""
-    env = gym.make(env_id)
-    env.action_space.seed(0)
-    any_step, final = [], []
-    for episode in range(100):
-        _, info = env.reset(seed=episode)
-        reached, done = info["is_success"], False
-        while not done:
-            _, _, terminated, truncated, info = env.step(env.action_space.sample())
-            reached, done = reached or info["is_success"], terminated or truncated
-        any_step.append(reached)
-        final.append(info["is_success"])
-    assert 0.2 < np.mean(any_step) < 0.5 and np.mean(final) < 0.15, (np.mean(any_step), np.mean(final))
+    any_step, final = random_policy_success(env_id, 100)
+    assert 0.2 < any_step < 0.5 and final < 0.15, (any_step, final)
 
 
 @pytest.mark.parametrize("env_id", MAZE_IDS)
 def test_contrastive_rl_runs_on_every_maze(env_id):
     image = "Image" in env_id
-    model = ContrastiveRL(
-        "MultiInputPolicy", gym.make(env_id), learning_starts=100, buffer_size=2_000, batch_size=16, train_freq=64,
-        gradient_steps=2, ent_coef="auto", policy_kwargs=dict(net_arch=[32], repr_dim=8), device="cpu",
-    )  # fmt: skip
-    model.learn(300)
+    model = ContrastiveRL("MultiInputPolicy", gym.make(env_id), learning_starts=100, **TINY_KWARGS).learn(300)
     assert model._n_updates > 0
     if image:
         assert model.replay_buffer.observations["observation"].dtype == np.uint8

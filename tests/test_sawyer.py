@@ -13,6 +13,7 @@ from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.envs import ENVS
 from sb3_contrastive.envs.mujoco_images import goal_info
 from sb3_contrastive.envs.sawyer import SawyerGoalEnv
+from tests.goal_envs import TINY_KWARGS, random_policy_success, seeded_rollout
 
 SAWYER_IDS = [env_id for env_id in ENVS if "Sawyer" in env_id]
 TASKS = ["push", "bin"]
@@ -44,17 +45,10 @@ def test_spaces_checkers_and_time_limit(env_id):
 
 @pytest.mark.parametrize("task", TASKS)
 def test_same_seed_same_episode_and_other_seeds_other_goals(task):
-    runs = []
-    for _ in range(2):
-        env = gym.make("sb3_contrastive/SawyerPush-v0" if task == "push" else "sb3_contrastive/SawyerBin-v0")
-        env.action_space.seed(3)
-        obs, _ = env.reset(seed=5)
-        states = [np.concatenate([obs["observation"], obs["desired_goal"]])]
-        for _ in range(10):
-            obs, *_ = env.step(env.action_space.sample())
-            states.append(np.concatenate([obs["observation"], obs["desired_goal"]]))
-        runs.append(np.stack(states))
+    env_id = "sb3_contrastive/SawyerPush-v0" if task == "push" else "sb3_contrastive/SawyerBin-v0"
+    runs = [seeded_rollout(env_id, seed=5, action_seed=3, n_steps=10, keys=("observation", "desired_goal")) for _ in range(2)]
     np.testing.assert_array_equal(runs[0], runs[1])
+    env = gym.make(env_id)
     goals = [env.reset(seed=seed)[0]["desired_goal"] for seed in range(5)]
     assert len({tuple(goal) for goal in goals}) == 5
 
@@ -171,29 +165,16 @@ def test_goal_image_is_the_scene_at_the_goal_and_restores_the_simulator(task):
 @pytest.mark.parametrize("task", TASKS)
 def test_random_policy_success_rate(task):
     """Recorded in the README (the image versions have the same dynamics and goals)."""
-    env = gym.make("sb3_contrastive/SawyerPush-v0" if task == "push" else "sb3_contrastive/SawyerBin-v0")
-    env.action_space.seed(0)
-    any_step, final = [], []
-    for episode in range(20):
-        _, info = env.reset(seed=episode)
-        reached, done = info["is_success"], False
-        while not done:
-            _, _, terminated, truncated, info = env.step(env.action_space.sample())
-            reached, done = reached or info["is_success"], terminated or truncated
-        any_step.append(reached)
-        final.append(info["is_success"])
-    print(f"{task}: random actions succeed at any step {np.mean(any_step):.2f}, at the final step {np.mean(final):.2f}")
-    assert np.mean(any_step) < 0.5 and np.mean(final) <= np.mean(any_step)
+    any_step, final = random_policy_success(
+        "sb3_contrastive/SawyerPush-v0" if task == "push" else "sb3_contrastive/SawyerBin-v0", 20
+    )
+    assert any_step < 0.5 and final <= any_step
 
 
 @pytest.mark.parametrize("env_id", SAWYER_IDS)
 def test_contrastive_rl_runs_on_every_sawyer_task(env_id):
     image = "Image" in env_id
-    model = ContrastiveRL(
-        "MultiInputPolicy", gym.make(env_id), learning_starts=200, buffer_size=1_000, batch_size=16, train_freq=64,
-        gradient_steps=2, ent_coef="auto", policy_kwargs=dict(net_arch=[32], repr_dim=8), device="cpu",
-    )  # fmt: skip
-    model.learn(400)
+    model = ContrastiveRL("MultiInputPolicy", gym.make(env_id), learning_starts=200, **TINY_KWARGS).learn(400)
     assert model._n_updates > 0
     if image:
         assert model.replay_buffer.observations["observation"].dtype == np.uint8
