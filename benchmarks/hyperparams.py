@@ -20,9 +20,9 @@ ALGORITHMS: dict[str, tuple[type[BaseAlgorithm], Path]] = {
     "td3_her": (TD3, ROOT / "benchmarks" / "baselines" / "td3_her.yml"),
 }
 # Keys of the rl-zoo format that are not arguments of the algorithm.
-ZOO_ONLY = {"n_timesteps", "policy", "normalize", "env_wrapper", "frame_stack", "n_envs", "callback", "monitor_kwargs"}
+ZOO_ONLY = {"n_timesteps", "policy", "env_wrapper", "frame_stack", "n_envs", "callback", "monitor_kwargs"}
 # Yaml strings that rl-zoo evaluates, with the names its entries use.
-EVALUATED = {"policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs"}
+EVALUATED = {"policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs", "normalize"}
 
 
 def load_hyperparams(env_id: str, algo: str = "contrastive_rl") -> tuple[int, dict[str, Any]]:
@@ -30,7 +30,7 @@ def load_hyperparams(env_id: str, algo: str = "contrastive_rl") -> tuple[int, di
     :param env_id: An env id with an entry in the algorithm's hyperparameter file
     :param algo: A key of ``ALGORITHMS``
     :return: The entry's ``n_timesteps`` and its algorithm keyword arguments; rl-zoo's ``noise_type`` /
-        ``noise_std`` are kept as they are (see ``make_action_noise``)
+        ``noise_std`` (see ``make_action_noise``) and ``normalize`` (``VecNormalize``) are kept as they are
     """
     entries = yaml.safe_load(ALGORITHMS[algo][1].read_text())
     if env_id not in entries:

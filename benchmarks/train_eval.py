@@ -31,6 +31,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize, sync_envs_normalization
 
 from benchmarks.hyperparams import ALGORITHMS, load_hyperparams, make_action_noise
 from sb3_contrastive.common.analysis import transfer_representations
@@ -46,6 +47,23 @@ def machine() -> str:
     names = [line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")]
     cpu = names[0] if names else platform.processor() or platform.machine()
     return f"{cpu}, {os.cpu_count()} cores, torch {th.__version__} ({th.get_num_threads()} threads)"
+
+
+def make_envs(env_id: str, normalize: bool | dict[str, Any], gamma: float, seed: int) -> tuple[VecEnv, VecEnv]:
+    """
+    :param env_id: The env
+    :param normalize: rl-zoo's ``normalize``: False, True, or ``VecNormalize`` keyword arguments
+    :param gamma: Discount of the normalised returns
+    :param seed: Seed of the training env; the evaluation env gets ``seed + 1000``
+    :return: The training env and the evaluation env (its normalisation frozen, synced from training)
+    """
+    env, eval_env = (DummyVecEnv([lambda: Monitor(gym.make(env_id))]) for _ in range(2))
+    eval_env.seed(seed + 1000)
+    if normalize:
+        kwargs = {"gamma": gamma, **(normalize if isinstance(normalize, dict) else {})}
+        env = VecNormalize(env, **kwargs)
+        eval_env = VecNormalize(eval_env, **{**kwargs, "training": False, "norm_reward": False})
+    return env, eval_env
 
 
 def train_eval(
@@ -76,20 +94,21 @@ def train_eval(
     hyperparams.update(overrides or {})
     steps = steps or n_timesteps
     out.mkdir(parents=True, exist_ok=True)
-    env = Monitor(gym.make(env_id))
+    env, eval_env = make_envs(env_id, hyperparams.pop("normalize", False), hyperparams.get("gamma", 0.99), seed)
     hyperparams = make_action_noise(hyperparams, env.action_space.shape[0])
     model = algorithm_class("MultiInputPolicy", env, seed=seed, verbose=0, device="cpu", **hyperparams)
     if init_from is not None:
         transfer_representations(model, init_from)
     model.set_logger(configure(str(out), ["csv", "tensorboard"]))
-    eval_env = Monitor(gym.make(env_id))
-    eval_env.reset(seed=seed + 1000)
     callback = GoalEvalCallback(eval_env, eval_freq=eval_freq, n_eval_episodes=eval_episodes, log_path=str(out))
 
     start = time.perf_counter()
     model.learn(steps, callback=callback, progress_bar=True)
     train_seconds = time.perf_counter() - start
     model.save(out / "model")
+    if isinstance(env, VecNormalize):
+        env.save(str(out / "vecnormalize.pkl"))
+        sync_envs_normalization(env, eval_env)
 
     # SB3 rebuilds a HerReplayBuffer on load and needs the env for it.
     final = evaluate_success(algorithm_class.load(out / "model", env=eval_env), eval_env, n_eval_episodes=eval_episodes)

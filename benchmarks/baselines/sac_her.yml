@@ -1,9 +1,9 @@
 # SB3 SAC + HerReplayBuffer, the benchmarks' first baseline, in rl-baselines3-zoo format:
 #   python -m sb3_contrastive.zoo train --algo sac --env FetchReach-v4 -conf benchmarks/baselines/sac_her.yml
 # Fetch: rl_zoo3's tuned FetchReach entry (hyperparams/sac.yml and her.yml: batch 256, gamma 0.95,
-# lr 1e-3, [64, 64], 4 future goals per transition), without its VecNormalize (every agent of the
-# benchmarks sees raw observations). The paper's longer tasks (mazes, push, sawyer, ant) keep
-# gamma 0.99 and the networks of ContrastiveRL's Table 2 ([256, 256]).
+# lr 1e-3, [64, 64], 4 future goals per transition, VecNormalize of observations and rewards).
+# The paper's longer tasks (mazes, push, sawyer, ant) keep that and take gamma 0.99, lr 3e-4 and the
+# networks of ContrastiveRL's Table 2 ([256, 256]).
 
 FetchReach-v4: &fetch
   n_timesteps: !!float 2e4
@@ -18,6 +18,7 @@ FetchReach-v4: &fetch
   replay_buffer_class: HerReplayBuffer
   replay_buffer_kwargs: "dict(goal_selection_strategy='future', n_sampled_goal=4)"
   policy_kwargs: "dict(net_arch=[64, 64])"
+  normalize: True
 
 sb3_contrastive/PointReach-v0:
   <<: *fetch

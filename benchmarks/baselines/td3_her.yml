@@ -1,9 +1,9 @@
 # SB3 TD3 + HerReplayBuffer, the benchmarks' second baseline, in rl-baselines3-zoo format:
 #   python -m sb3_contrastive.zoo train --algo td3 --env FetchReach-v4 -conf benchmarks/baselines/td3_her.yml
 # The settings of sac_her.yml (rl_zoo3's tuned SAC FetchReach entry: batch 256, gamma 0.95,
-# lr 1e-3, [64, 64], 4 future goals per transition), without its VecNormalize (every agent of the
-# benchmarks sees raw observations). The paper's longer tasks (mazes, push, sawyer, ant) keep
-# gamma 0.99 and the networks of ContrastiveRL's Table 2 ([256, 256]).
+# lr 1e-3, [64, 64], 4 future goals per transition, VecNormalize of observations and rewards).
+# The paper's longer tasks (mazes, push, sawyer, ant) keep that and take gamma 0.99, lr 3e-4 and the
+# networks of ContrastiveRL's Table 2 ([256, 256]).
 
 FetchReach-v4: &fetch
   n_timesteps: !!float 2e4
@@ -20,6 +20,7 @@ FetchReach-v4: &fetch
   replay_buffer_class: HerReplayBuffer
   replay_buffer_kwargs: "dict(goal_selection_strategy='future', n_sampled_goal=4)"
   policy_kwargs: "dict(net_arch=[64, 64])"
+  normalize: True
 
 sb3_contrastive/PointReach-v0:
   <<: *fetch
