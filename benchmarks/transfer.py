@@ -51,7 +51,7 @@ def main() -> None:
         xlabel="env steps",
         ylabel="success rate (any step)",
         ylim=(-0.02, 1.02),
-        title=f"{args.env}, towers from {args.source.parent.name}",
+        title=f"{args.env}: scratch vs transferred phi, psi",
     )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, title=f"source: {args.source}", title_fontsize=5)
