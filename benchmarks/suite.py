@@ -147,8 +147,13 @@ class Job:
         return [
             sys.executable, "-m", "benchmarks.train_eval", "--env", self.env_id, "--algo", algo, "--seed", str(self.seed),
             "--steps", str(self.task.steps), "--eval-freq", str(self.task.eval_freq),
-            "--eval-episodes", str(self.task.eval_episodes), "--out", str(self.out), "--set", *settings,
+            "--eval-episodes", str(self.task.eval_episodes), "--out", _from_root(self.out), "--set", *settings,
         ]  # fmt: skip
+
+
+def _from_root(path: Path) -> str:
+    """:return: ``path`` relative to the repository root where it lies inside it (jobs run from there)"""
+    return str(path.relative_to(ROOT)) if path.is_absolute() and path.is_relative_to(ROOT) else str(path)
 
 
 def suite_jobs(suite: Suite, results: Path, seeds: Iterable[int] | None = None) -> list[Job]:
@@ -244,12 +249,12 @@ def write_report(suite: Suite, results: Path) -> str:
                 f"| {env_id} | {agent} | {len(summaries)} | {summaries[0]['steps']} | {_mean_std(final)} "
                 f"| {_mean_std(any_step)} | {np.mean([s['train_seconds'] for s in summaries]):.0f} |"
             )
-            commands.append(summaries[0].get("command", ""))
+            commands.append(summaries[0].get("command", "").replace(f"{ROOT}/", ""))
             machines.update(s["machine"] for s in summaries if "machine" in s)
             curves = np.array([s["curve_success_any"] for s in summaries])
             mean, std = curves.mean(0), curves.std(0)
             ax.plot(summaries[0]["curve_timesteps"], mean, label=f"{agent} ({len(summaries)} seeds)")
-            ax.fill_between(summaries[0]["curve_timesteps"], mean - std, mean + std, alpha=0.15)
+            ax.fill_between(summaries[0]["curve_timesteps"], np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.15)
         ax.set(xlabel="env steps", ylabel="success rate (any step)", ylim=(-0.02, 1.02), title=env_id)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
