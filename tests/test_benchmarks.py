@@ -10,7 +10,7 @@ import torch as th
 
 from benchmarks.hyperparams import ALGORITHMS, load_hyperparams, make_action_noise
 from benchmarks.suite import AGENTS, SUITES, Suite, Task, launch, suite_jobs, write_report
-from benchmarks.train_eval import train_eval
+from benchmarks.train_eval import make_envs, train_eval
 from sb3_contrastive import ContrastiveRL
 
 gym.register_envs(gymnasium_robotics)
@@ -26,12 +26,13 @@ def test_every_suite_names_registered_envs_and_configured_agents(name):
     suite = SUITES[name]
     assert set(suite.agents) <= set(AGENTS)
     for env_id, task in suite.tasks.items():
-        env = gym.make(env_id)
         for agent in task.agents or suite.agents:
             algo, overrides = AGENTS[agent]
             _, hyperparams = load_hyperparams(env_id, algo)
-            hyperparams = make_action_noise({**hyperparams, **task.overrides, **overrides}, env.action_space.shape[0])
-            # Every entry builds its agent (a small buffer: no training here).
+            hyperparams = {**hyperparams, **task.overrides, **overrides}
+            # Every entry builds its agent on the envs train_eval makes (a small buffer: no training here).
+            env, _ = make_envs(env_id, hyperparams.pop("normalize", False), hyperparams.get("gamma", 0.99), seed=0)
+            hyperparams = make_action_noise(hyperparams, env.action_space.shape[0])
             ALGORITHMS[algo][0]("MultiInputPolicy", env, **{**hyperparams, "buffer_size": 1_000}, device="cpu")
 
 
