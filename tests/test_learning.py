@@ -11,6 +11,13 @@ from sb3_contrastive.crl.crl import CRITIC_LOSSES
 ENV_ID = "sb3_contrastive/PointReach-v0"
 
 
+def seeded_env(seed: int) -> gym.Env:
+    """:return: the task with its episodes seeded (an unseeded one drew other goals each run: a flaky check)"""
+    env = gym.make(ENV_ID)
+    env.reset(seed=seed)
+    return env
+
+
 @pytest.mark.parametrize("loss", CRITIC_LOSSES)
 def test_learns_point_reach(loss):
     model = ContrastiveRL(
@@ -27,9 +34,9 @@ def test_learns_point_reach(loss):
         seed=0,
         device="cpu",
     )
-    random_policy = evaluate_success(model, gym.make(ENV_ID), n_eval_episodes=50, deterministic=False)
+    random_policy = evaluate_success(model, seeded_env(100), n_eval_episodes=50, deterministic=False)
     model.learn(6_000)
-    trained = evaluate_success(model, gym.make(ENV_ID), n_eval_episodes=50)
+    trained = evaluate_success(model, seeded_env(200), n_eval_episodes=50)
     # 120 episodes take the policy from ~10 % (random) to 75-95 % of goals reached within 0.1 (seed 0);
     # forward CPC plateaus lower on this task (0.52-0.64 from 6k to 9k steps, with 1 or 2 threads).
     assert random_policy["success_any"] < 0.2
