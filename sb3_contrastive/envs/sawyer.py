@@ -26,6 +26,13 @@ TASKS: dict[str, dict[str, Any]] = {
 PUSH_GOAL_LOW, PUSH_GOAL_HIGH = np.array([-0.1, 0.5]), np.array([0.1, 0.9])
 PUSH_MIN_DISTANCE = 0.15
 OBJECT_QPOS = slice(9, 12)  # the object's free joint position in Meta-World's qpos (hand joints first)
+# goal="state" (the paper's code, its env_utils.py): the goal is the state's hand xyz, gripper opening and
+# object xyz; the commanded goal puts the hand at the target (for bin 3 cm above it) with this gripper opening.
+STATE_GOAL_DIM = 7
+STATE_GOAL_OBJECT = slice(4, 7)
+COMMANDED_HAND_OFFSET = {"push": np.zeros(3), "bin": np.array([0.0, 0.0, 0.03])}
+COMMANDED_GRIPPER = {"push": 0.5, "bin": 0.4}
+GOALS = ("object", "state")
 
 
 class SawyerGoalEnv(gym.Env):
@@ -38,7 +45,11 @@ class SawyerGoalEnv(gym.Env):
     repeats an episode. The episode goes on after success (the time limit of 150 steps ends it).
 
     State version: ``observation`` = hand xyz, gripper opening (0 closed, 1 open), object xyz, object
-    quaternion (wxyz), 11 values; ``achieved_goal`` = object xyz; ``desired_goal`` = goal xyz. Positions
+    quaternion (wxyz), 11 values; ``achieved_goal`` = object xyz; ``desired_goal`` = goal xyz. With
+    ``goal="state"`` (the paper's code) both goals are 7-d instead, the first 7 entries of the state: the
+    achieved goal is the hand, the gripper and the object, and the commanded goal puts the hand at the
+    goal (3 cm above it for bin), the gripper at 0.5 (push) or 0.4 (bin), and the object at the goal;
+    ``compute_reward`` then compares the object entries (4:7). Positions
     come from the simulator: the object's body position, and, for the goals, the object's settled start
     (its height for push, one end of the segment for bin) and the target bin's body. Success is an
     object within ``distance_threshold`` of the goal (5 cm), reported as ``info["is_success"]``.
@@ -54,6 +65,8 @@ class SawyerGoalEnv(gym.Env):
 
     :param task: ``"push"`` (sawyer push) or ``"bin"`` (sawyer bin)
     :param image: Whether observations and goals are images instead of states
+    :param goal: ``"object"`` (the object's xyz) or ``"state"`` (the paper's 7-d hand, gripper and object);
+        state observations only
     :param image_size: Side of the images, in pixels
     :param distance_threshold: Success radius, in metres (5 cm in the paper)
     :param render_mode: ``"rgb_array"`` (the camera of the images) or None
@@ -65,16 +78,20 @@ class SawyerGoalEnv(gym.Env):
         self,
         task: str = "push",
         image: bool = False,
+        goal: str = "object",
         image_size: int = 64,
         distance_threshold: float = 0.05,
         render_mode: str | None = None,
     ):
         if task not in TASKS:
             raise ValueError(f"Unknown task {task!r}: expected one of {sorted(TASKS)}.")
+        if goal not in GOALS or (image and goal != "object"):
+            raise ValueError(f"Unknown goal {goal!r}: expected one of {GOALS} ('object' only with image=True).")
         from metaworld.env_dict import ALL_V3_ENVIRONMENTS  # imported here: it registers its own envs
 
         self.task = task
         self.image = image
+        self.goal = goal
         self.image_size = image_size
         self.distance_threshold = distance_threshold
         self.render_mode = render_mode
@@ -87,7 +104,8 @@ class SawyerGoalEnv(gym.Env):
             goal_space = spaces.Box(0, 255, shape=(image_size, image_size, 3), dtype=np.uint8)
             observation_space = goal_space
         else:
-            goal_space = spaces.Box(-np.inf, np.inf, shape=(3,), dtype=np.float64)
+            goal_dim = STATE_GOAL_DIM if goal == "state" else 3
+            goal_space = spaces.Box(-np.inf, np.inf, shape=(goal_dim,), dtype=np.float64)
             observation_space = spaces.Box(-np.inf, np.inf, shape=(11,), dtype=np.float64)
         self.observation_space = spaces.Dict(
             {"observation": observation_space, "achieved_goal": goal_space, "desired_goal": goal_space}
@@ -129,6 +147,10 @@ class SawyerGoalEnv(gym.Env):
         if self.image:
             current = self.render_scene()
             return {"observation": current, "achieved_goal": current.copy(), "desired_goal": self._goal_image.copy()}
+        if self.goal == "state":
+            state = self._state()
+            commanded = [self._goal + COMMANDED_HAND_OFFSET[self.task], [COMMANDED_GRIPPER[self.task]], self._goal]
+            return {"observation": state, "achieved_goal": state[:STATE_GOAL_DIM], "desired_goal": np.concatenate(commanded)}
         return {"observation": self._state(), "achieved_goal": self.object_position(), "desired_goal": self._goal.copy()}
 
     def _info(self, obs: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -146,6 +168,8 @@ class SawyerGoalEnv(gym.Env):
         """
         if self.image:
             return reward_from_info(achieved_goal, desired_goal, info, self.distance_threshold)
+        if self.goal == "state":
+            achieved_goal, desired_goal = (np.asarray(g)[..., STATE_GOAL_OBJECT] for g in (achieved_goal, desired_goal))
         return sparse_reward(achieved_goal, desired_goal, self.distance_threshold)
 
     def _place_object(self, xy: np.ndarray) -> None:

@@ -1,0 +1,120 @@
+"""
+Goals that are slices of the state, as the paper's code builds them (``obs_to_goal`` in its
+``contrastive/utils.py``): the goal a transition is paired with is part of a future *state*, and the
+commanded goal is a vector of that layout with the target written into every slot that must reach it.
+
+On Fetch push the goal is the whole 25-d state and the commanded goal holds the target twice, at the
+gripper's slot and at the block's, zeros elsewhere: with this goal the gripper's future position depends
+on the action from the first episode on, where an object-only goal does not move until the block does.
+"""
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from sb3_contrastive.envs.mujoco_images import sparse_reward
+
+# Layout of gymnasium-robotics' Fetch observations: gripper xyz first; with an object, the object's xyz next.
+FETCH_GRIPPER = slice(0, 3)
+FETCH_OBJECT = slice(3, 6)
+FETCH_REACH_DIM = 10  # FetchReach has no object: its goal is the gripper slice, already the env's own
+
+
+class StateGoalWrapper(gym.ObservationWrapper):
+    """
+    Replace a goal env's goals by slices of its state: ``achieved_goal = observation[goal_slice]`` and
+    ``desired_goal`` the same layout with the env's target written into each of ``target_slots``
+    (positions within the goal vector), ``fill`` values at other positions and zeros elsewhere.
+
+    Success is unchanged (``info["is_success"]`` from the env); ``compute_reward`` compares the
+    ``success_slot`` part of both goals, so that reward-based relabelling (HER) scores a relabelled goal as
+    the env would score its object.
+
+    :param env: A goal env with ``observation``, ``achieved_goal`` and ``desired_goal`` vectors
+    :param goal_slice: Part of ``observation`` that is the goal
+    :param target_slots: Positions within the goal that the target fills (each as long as the env's goal)
+    :param success_slot: Position within the goal whose distance to the target decides success
+    :param distance_threshold: Success radius (default: the env's ``distance_threshold``)
+    :param fill: Constant entries of the commanded goal, ``{index within the goal: value}``
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        goal_slice: slice,
+        target_slots: Sequence[slice],
+        success_slot: slice,
+        distance_threshold: float | None = None,
+        fill: dict[int, float] | None = None,
+    ):
+        super().__init__(env)
+        space = env.observation_space
+        if not isinstance(space, spaces.Dict) or not {"observation", "achieved_goal", "desired_goal"} <= set(space.spaces):
+            raise TypeError(
+                f"{type(self).__name__} needs a goal env's Dict space (observation, achieved_goal, desired_goal), got {space}."
+            )
+        state_space = space["observation"]
+        goal_dim = len(range(*goal_slice.indices(state_space.shape[0])))
+        target_dim = space["desired_goal"].shape[0]
+        for slot in [*target_slots, success_slot]:
+            if len(range(*slot.indices(goal_dim))) != target_dim:
+                raise ValueError(f"Goal slot {slot} of a {goal_dim}-d goal does not hold the env's {target_dim}-d target.")
+        self.goal_slice = goal_slice
+        self.target_slots = list(target_slots)
+        self.success_slot = success_slot
+        self.fill = dict(fill or {})
+        self.distance_threshold = (
+            float(env.get_wrapper_attr("distance_threshold")) if distance_threshold is None else distance_threshold
+        )
+        goal_space = spaces.Box(-np.inf, np.inf, shape=(goal_dim,), dtype=state_space.dtype)
+        self.observation_space = spaces.Dict(
+            {**space.spaces, "achieved_goal": goal_space, "desired_goal": goal_space}  # type: ignore[union-attr]
+        )
+
+    def commanded_goal(self, target: np.ndarray) -> np.ndarray:
+        """
+        :param target: The env's desired goal, ``(..., D)``
+        :return: The goal vector that commands it, ``(..., goal_dim)``
+        """
+        goal = np.zeros((*target.shape[:-1], self.observation_space["desired_goal"].shape[0]), dtype=target.dtype)
+        for index, value in self.fill.items():
+            goal[..., index] = value
+        for slot in self.target_slots:
+            goal[..., slot] = target
+        return goal
+
+    def observation(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {
+            **observation,
+            "achieved_goal": observation["observation"][self.goal_slice].copy(),
+            "desired_goal": self.commanded_goal(observation["desired_goal"]),
+        }
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        """
+        :return: 0 where the success slots are within the threshold, -1 elsewhere, vectorised over leading axes
+        """
+        achieved, desired = np.asarray(achieved_goal), np.asarray(desired_goal)
+        return sparse_reward(achieved[..., self.success_slot], desired[..., self.success_slot], self.distance_threshold)
+
+
+class FetchStateGoal(StateGoalWrapper):
+    """
+    The paper's goals on gymnasium-robotics' Fetch tasks (its ``fetch_envs.py``): with an object (push,
+    slide, pick and place) the goal is the whole state and the commanded goal holds the target at the
+    gripper's and at the object's slots; on reach the goal stays the gripper's xyz.
+
+    ``python -m sb3_contrastive.zoo train --env FetchPush-v4`` uses it through the yaml's ``env_wrapper``.
+
+    :param env: ``gym.make("FetchPush-v4")`` or another Fetch task
+    """
+
+    def __init__(self, env: gym.Env):
+        state_dim = env.observation_space["observation"].shape[0]  # type: ignore[index]
+        if state_dim == FETCH_REACH_DIM:
+            super().__init__(env, FETCH_GRIPPER, [FETCH_GRIPPER], FETCH_GRIPPER)
+        else:
+            super().__init__(env, slice(0, state_dim), [FETCH_GRIPPER, FETCH_OBJECT], FETCH_OBJECT)

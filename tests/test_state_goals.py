@@ -1,0 +1,101 @@
+"""Goals laid out as the paper's code lays them out: Fetch (FetchStateGoal) and sawyer (goal="state")."""
+
+import gymnasium as gym
+import gymnasium_robotics
+import numpy as np
+import pytest
+from stable_baselines3 import SAC, HerReplayBuffer
+from stable_baselines3.common.env_util import make_vec_env
+
+import sb3_contrastive  # noqa: F401  (registers the sawyer ids)
+from sb3_contrastive import ContrastiveRL
+from sb3_contrastive.envs.state_goals import FetchStateGoal, StateGoalWrapper
+from tests.goal_envs import TINY_KWARGS
+
+gym.register_envs(gymnasium_robotics)
+
+
+def rollout(env: gym.Env, n_steps: int, seed: int = 0) -> list[tuple[dict[str, np.ndarray], dict]]:
+    env.action_space.seed(seed)
+    steps = [env.reset(seed=seed)]
+    steps += [env.step(env.action_space.sample())[::4] for _ in range(n_steps)]
+    return steps
+
+
+@pytest.mark.parametrize("env_id", ["FetchPush-v4", "FetchPickAndPlace-v4"])
+def test_fetch_object_tasks_goal_is_the_whole_state_and_the_target_twice(env_id):
+    plain, wrapped = gym.make(env_id), FetchStateGoal(gym.make(env_id))
+    assert wrapped.observation_space["achieved_goal"].shape == wrapped.observation_space["desired_goal"].shape == (25,)
+    for (obs, info), (plain_obs, plain_info) in zip(rollout(wrapped, 20), rollout(plain, 20), strict=True):
+        np.testing.assert_array_equal(obs["observation"], plain_obs["observation"])
+        np.testing.assert_array_equal(obs["achieved_goal"], plain_obs["observation"])
+        target = plain_obs["desired_goal"]
+        np.testing.assert_array_equal(obs["desired_goal"], np.concatenate([target, target, np.zeros(19)]))
+        np.testing.assert_array_equal(obs["achieved_goal"][3:6], plain_obs["achieved_goal"]), "the block's slot"
+        assert info.get("is_success") == plain_info.get("is_success")
+
+
+def test_fetch_reach_goal_stays_the_gripper():
+    obs, _ = FetchStateGoal(gym.make("FetchReach-v4")).reset(seed=0)
+    plain, _ = gym.make("FetchReach-v4").reset(seed=0)
+    for key in plain:
+        np.testing.assert_array_equal(obs[key], plain[key])
+
+
+def test_fetch_state_goal_reward_is_the_envs_on_the_block():
+    wrapped = FetchStateGoal(gym.make("FetchPush-v4"))
+    steps = rollout(wrapped, 30)
+    achieved = np.stack([obs["achieved_goal"] for obs, _ in steps])
+    # Relabelled goals: every achieved state as the goal of every other, plus targets moved by 1-10 cm.
+    rng = np.random.default_rng(0)
+    desired = np.concatenate(
+        [achieved[rng.permutation(len(achieved))], np.stack([steps[0][0]["desired_goal"]] * len(achieved))]
+    )
+    desired[len(achieved) :, 3:6] = achieved[:, 3:6] + rng.uniform(-0.1, 0.1, size=(len(achieved), 3))
+    achieved = np.concatenate([achieved, achieved])
+    expected = wrapped.unwrapped.compute_reward(achieved[:, 3:6], desired[:, 3:6], None)
+    np.testing.assert_array_equal(wrapped.compute_reward(achieved, desired, None), expected)
+    assert 0 < (expected == 0).sum() < len(expected), "both outcomes occur"
+    # Through the wrappers, as HER calls it.
+    vec_env = make_vec_env("FetchPush-v4", wrapper_class=FetchStateGoal)
+    np.testing.assert_array_equal(vec_env.env_method("compute_reward", achieved, desired, None)[0], expected)
+
+
+def test_state_goal_wrapper_refuses_slots_that_do_not_fit():
+    with pytest.raises(ValueError, match="does not hold"):
+        StateGoalWrapper(gym.make("FetchPush-v4"), slice(0, 25), [slice(0, 2)], slice(3, 6))
+    with pytest.raises(TypeError, match="Dict space"):
+        StateGoalWrapper(gym.make("Pendulum-v1"), slice(0, 3), [slice(0, 3)], slice(0, 3))
+
+
+@pytest.mark.parametrize(("task", "hand_offset", "gripper"), [("push", 0.0, 0.5), ("bin", 0.03, 0.4)])
+def test_sawyer_state_goal_layout(task, hand_offset, gripper):
+    env = gym.make(f"sb3_contrastive/Sawyer{task.capitalize()}-v0", goal="state")
+    plain = gym.make(f"sb3_contrastive/Sawyer{task.capitalize()}-v0")
+    assert env.observation_space["desired_goal"].shape == (7,)
+    for (obs, info), (plain_obs, plain_info) in zip(rollout(env, 10), rollout(plain, 10), strict=True):
+        np.testing.assert_array_equal(obs["observation"], plain_obs["observation"])
+        np.testing.assert_array_equal(obs["achieved_goal"], plain_obs["observation"][:7])  # hand, gripper, object
+        target = plain_obs["desired_goal"]
+        np.testing.assert_allclose(obs["desired_goal"], [*([*target, 0, 0, hand_offset]), gripper, *target])
+        assert info.get("is_success") == plain_info.get("is_success")
+    # The reward reads the object's entries only: a goal whose hand and gripper entries differ still counts.
+    goal = obs["desired_goal"].copy()
+    at_goal = np.concatenate([obs["achieved_goal"][:4], goal[4:7]])
+    assert env.unwrapped.compute_reward(np.stack([at_goal, obs["achieved_goal"]]), np.stack([goal, goal]), None).tolist() == [
+        0.0,
+        plain.unwrapped.compute_reward(plain_obs["achieved_goal"], plain_obs["desired_goal"], None),
+    ]
+    with pytest.raises(ValueError, match="goal"):
+        gym.make(f"sb3_contrastive/Sawyer{task.capitalize()}-v0", goal="state", image=True)
+
+
+@pytest.mark.slow
+def test_contrastive_rl_and_her_train_on_state_goals():
+    env = make_vec_env("FetchPush-v4", n_envs=2, wrapper_class=FetchStateGoal)
+    model = ContrastiveRL("MultiInputPolicy", env, learning_starts=100, **TINY_KWARGS).learn(300)
+    goals = model.replay_buffer.sample(16).goals
+    assert goals.shape == (16, 25), "psi reads whole future states"
+    SAC("MultiInputPolicy", env, learning_starts=100, batch_size=16, replay_buffer_class=HerReplayBuffer, device="cpu").learn(
+        200
+    )
