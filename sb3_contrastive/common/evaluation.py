@@ -1,5 +1,6 @@
 """Goal-reaching success, "any step" (as the paper reports) and "final step", with SB3's evaluate_policy."""
 
+import time
 from typing import Any
 
 import numpy as np
@@ -54,13 +55,17 @@ class GoalEvalCallback(EvalCallback):
     """
     SB3's ``EvalCallback`` that also logs ``eval/success_any``: the fraction of evaluation episodes that
     reached the goal at any step (``eval/success_rate`` is SB3's final-step success). The history is kept
-    in ``success_any_history`` and saved with the other evaluations.
+    in ``success_any_history`` and saved with the other evaluations; ``train_seconds_history`` holds the
+    wall-clock seconds of training (evaluations excluded) at each evaluation.
     """
 
     def _init_callback(self) -> None:
         super()._init_callback()
         self.success_any_history: list[float] = []
+        self.train_seconds_history: list[float] = []
         self._tracker = SuccessTracker()
+        self._start = time.perf_counter()
+        self._eval_seconds = 0.0
 
     def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
         super()._log_success_callback(locals_, globals_)
@@ -72,7 +77,15 @@ class GoalEvalCallback(EvalCallback):
             if self.log_path is not None:
                 np.savez(self.log_path + "_success_any", success_any=self.success_any_history)
 
+    def _on_training_start(self) -> None:
+        self._start = time.perf_counter()
+
     def _on_step(self) -> bool:
-        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
-            self._tracker = SuccessTracker()
-        return super()._on_step()
+        if not (self.eval_freq > 0 and self.n_calls % self.eval_freq == 0):
+            return super()._on_step()
+        self._tracker = SuccessTracker()
+        started = time.perf_counter()
+        self.train_seconds_history.append(started - self._start - self._eval_seconds)
+        continue_training = super()._on_step()
+        self._eval_seconds += time.perf_counter() - started
+        return continue_training

@@ -28,6 +28,10 @@ SelfContrastiveRL = TypeVar("SelfContrastiveRL", bound="ContrastiveRL")
 # The TD objectives (appendix D): they read the next state and bootstrap from a target critic.
 TD_LOSSES = ("nce+c_learning", "c_learning")
 CRITIC_LOSSES = ("nce", *INFONCE_DIRECTIONS, *TD_LOSSES)
+# Policy options that ContrastiveRL sets unless policy_kwargs does (benchmarks/RESULTS.md, "ablations"): the
+# paper's code's. They are passed here, not as the policy's defaults, so that zips saved before the options
+# existed (whose policy_kwargs lack them) load with the policy's defaults, i.e. with what they were trained with.
+POLICY_DEFAULTS: dict[str, Any] = {"actor_std": "softplus", "weight_init": "reference"}
 
 
 class ContrastiveRL(OffPolicyAlgorithm):
@@ -64,7 +68,10 @@ class ContrastiveRL(OffPolicyAlgorithm):
     :param target_entropy: Target entropy when alpha is learned (``"auto"``: ``-dim(a)``, as for image tasks)
     :param random_goal_fraction: Fraction of actor-loss goals that are random goals (the goals of other
         transitions of the batch); the rest are the transitions' own future goals. 1.0 in the paper
-        (Table 2), 0.0 offline (Table 3).
+        (Table 2), 0.0 offline (Table 3), 0.5 in the paper's code.
+    :param double_actor_batch: If True (the paper's code), the actor loss sees every row twice, with its own
+        future goal and with a random goal, the two halves weighted ``1 - random_goal_fraction`` and
+        ``random_goal_fraction``; if False, each row gets one goal, random with probability ``random_goal_fraction``
     :param bc_coef: Weight of behaviour cloning in the actor loss, ``bc_coef * -log pi(a_data | s, g) +
         (1 - bc_coef) * actor_loss`` (0.05 for offline training in the paper's code; 0 online)
     :param relabel_epsilon: Filtered relabeling (Sec. 4.5): train only on transitions whose action is about
@@ -73,7 +80,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
     :param replay_buffer_class: Replay buffer class (an ``EpisodicGoalBuffer`` subclass)
     :param replay_buffer_kwargs: Keyword arguments of the replay buffer
     :param policy_kwargs: Keyword arguments of the policy (``net_arch``, ``repr_dim``, ``n_critics``,
-        ``state_keys``, ``goal_key``, ``achieved_goal_key``, ...)
+        ``state_keys``, ``goal_key``, ``achieved_goal_key``, ...); ``POLICY_DEFAULTS`` fills those it does not set
     :param stats_window_size: Window size for the rollout logging, in episodes
     :param tensorboard_log: The log location for tensorboard (if None, no logging)
     :param verbose: Verbosity level: 0 for no output, 1 for info messages, 2 for debug messages
@@ -107,6 +114,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
         ent_coef: str | float = 0.0,
         target_entropy: str | float = "auto",
         random_goal_fraction: float = 1.0,
+        double_actor_batch: bool = False,
         bc_coef: float = 0.0,
         relabel_epsilon: float | None = None,
         replay_buffer_class: type[EpisodicGoalBuffer] | None = None,
@@ -119,12 +127,13 @@ class ContrastiveRL(OffPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
+        policy_kwargs = {**POLICY_DEFAULTS, **(policy_kwargs or {})}
         if env is not None:
             env = maybe_make_env(env, verbose)
             # Before SB3's own checks, so that a wrong env gets the goal-specific message.
             key_kwargs = ("state_keys", "goal_key", "achieved_goal_key")
             check_goal_env_spaces(
-                env.observation_space, env.action_space, **{k: v for k, v in (policy_kwargs or {}).items() if k in key_kwargs}
+                env.observation_space, env.action_space, **{k: v for k, v in policy_kwargs.items() if k in key_kwargs}
             )
         super().__init__(
             policy,
@@ -154,6 +163,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
         self.ent_coef = ent_coef
         self.target_entropy = target_entropy
         self.random_goal_fraction = random_goal_fraction
+        self.double_actor_batch = double_actor_batch
         self.bc_coef = bc_coef
         self.relabel_epsilon = relabel_epsilon
         self.log_ent_coef: th.Tensor | None = None
@@ -293,23 +303,21 @@ class ContrastiveRL(OffPolicyAlgorithm):
                 critic_loss = infonce_loss(logits, self.logsumexp_coef, INFONCE_DIRECTIONS[self.loss])
 
             # Actor: maximise f(s, a ~ pi(s, g), g), with g another row's goal (random) or the row's own.
-            actor_goals, actor_psi = random_goals, random_psi
-            if self.random_goal_fraction < 1.0:
-                use_random = th.rand(len(data.actions), device=self.device) < self.random_goal_fraction
-                actor_goals = th.where(use_random.unsqueeze(1), actor_goals, data.goals)
-                actor_psi = th.where(use_random.unsqueeze(1), actor_psi, psi.detach())
-            actions_pi, log_prob = self.actor.action_log_prob(self.policy.actor_input(states, actor_goals))
+            actor_states, actor_features, actor_goals, actor_psi, weights = self._actor_batch(
+                states, state_features.detach(), data.goals, psi.detach(), random_goals, random_psi
+            )
+            actions_pi, log_prob = self.actor.action_log_prob(self.policy.actor_input(actor_states, actor_goals))
             # The state encoder is shared with the critic pass; the actor's loss must not train it.
-            phi_pi = self.critic.phi_from_features(state_features.detach(), actions_pi)
+            phi_pi = self.critic.phi_from_features(actor_features, actions_pi)
             q_pi = self.critic.logits(phi_pi, actor_psi, pairwise=False).min(dim=0).values
 
             ent_coef = self.ent_coef_tensor if self.log_ent_coef is None else th.exp(self.log_ent_coef.detach())
             actor_loss = ent_coef * log_prob - q_pi
             if self.bc_coef > 0:
-                # The dataset's action under the same goal-conditioned distribution.
-                bc_loss = -self.actor.action_dist.log_prob(data.actions)
+                # The dataset's action under the same goal-conditioned distribution (the own-goal rows).
+                bc_loss = -self.actor.action_dist.log_prob(th.cat([data.actions] * (len(actor_loss) // len(data.actions))))
                 actor_loss = self.bc_coef * bc_loss + (1 - self.bc_coef) * actor_loss
-            actor_loss = actor_loss.mean()
+            actor_loss = (actor_loss * weights).sum() / weights.sum()
 
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
@@ -351,6 +359,41 @@ class ContrastiveRL(OffPolicyAlgorithm):
         self.logger.record("train/entropy", -th.stack(log_probs).mean().item())
         self.logger.record("train/ent_coef", th.stack(ent_coefs).mean().item())
         self._record_logits(logits.detach())
+
+    def _actor_batch(
+        self,
+        states: dict[str, th.Tensor],
+        state_features: th.Tensor,
+        goals: th.Tensor,
+        psi: th.Tensor,
+        random_goals: th.Tensor,
+        random_psi: th.Tensor,
+    ) -> tuple[dict[str, th.Tensor], th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
+        """
+        The rows of the actor loss: each state with its own future goal or a random one (``random_goal_fraction``),
+        or, with ``double_actor_batch``, both (own goals first).
+
+        :return: The states, their (detached) features, the goals, their (detached) representations and the
+            weight of each row in the loss
+        """
+        n_rows = len(goals)
+        if self.double_actor_batch and 0.0 < self.random_goal_fraction < 1.0:
+            weights = th.cat(
+                [th.full((n_rows,), 1.0 - self.random_goal_fraction), th.full((n_rows,), self.random_goal_fraction)]
+            )
+            return (
+                {key: th.cat([value, value]) for key, value in states.items()},
+                th.cat([state_features, state_features]),
+                th.cat([goals, random_goals]),
+                th.cat([psi, random_psi], dim=1),
+                weights.to(goals.device),
+            )
+        actor_goals, actor_psi = random_goals, random_psi
+        if self.random_goal_fraction < 1.0:
+            use_random = th.rand(n_rows, device=self.device) < self.random_goal_fraction
+            actor_goals = th.where(use_random.unsqueeze(1), actor_goals, goals)
+            actor_psi = th.where(use_random.unsqueeze(1), actor_psi, psi)
+        return states, state_features, actor_goals, actor_psi, th.ones(n_rows, device=goals.device)
 
     def _td_loss(
         self, data: GoalReplayBufferSamples, logits: th.Tensor, random_goals: th.Tensor

@@ -18,6 +18,30 @@ from sb3_contrastive.common.energies import ENERGIES, energy
 from sb3_contrastive.common.spaces import ACHIEVED_GOAL_KEY, GOAL_KEY, STATE_KEYS, check_goal_env_spaces
 from sb3_contrastive.common.towers import create_tower
 
+# How the actor's last layer gives the Gaussian's std: "softplus" (the paper's code, acme's
+# NormalTanhDistribution: softplus(x) + min_std, whose gradient never dies) or "clamp"
+# (SAC's exp(x) clamped to [min_std, exp(2)], whose gradient is 0 at the floor).
+ACTOR_STDS = ("softplus", "clamp")
+# Initial weights: "reference" (the paper's code: Glorot-uniform critic towers, VarianceScaling(1, fan_in,
+# uniform) actor, zero biases) or "torch" (PyTorch's defaults).
+WEIGHT_INITS = ("reference", "torch")
+
+
+def init_linear_layers(module: nn.Module, fan: str) -> None:
+    """
+    Uniform initial weights of variance ``1 / fan`` and zero biases for every ``nn.Linear`` of ``module``.
+
+    :param module: The network
+    :param fan: ``"fan_avg"`` (Glorot uniform: bound ``sqrt(6 / (fan_in + fan_out))``) or ``"fan_in"``
+        (bound ``sqrt(3 / fan_in)``)
+    """
+    for layer in module.modules():
+        if isinstance(layer, nn.Linear):
+            fan_out, fan_in = layer.weight.shape
+            scale = (fan_in + fan_out) / 2 if fan == "fan_avg" else fan_in
+            nn.init.uniform_(layer.weight, -np.sqrt(3.0 / scale), np.sqrt(3.0 / scale))
+            nn.init.zeros_(layer.bias)
+
 
 class ContrastiveActor(Actor):
     """
@@ -30,6 +54,8 @@ class ContrastiveActor(Actor):
     :param features_dim: Size of that vector
     :param activation_fn: Activation function
     :param min_std: Smallest standard deviation of the Gaussian before the tanh (1e-6 in the paper)
+    :param std_parameterization: ``"softplus"`` (``softplus(x) + min_std``, the paper's code) or ``"clamp"``
+        (``exp(x)`` clamped to ``[min_std, e^2]``, SAC's; the default, for models saved before the option)
     :param layer_norm: Whether each hidden layer is followed by a layer norm
     :param residual_block_size: Hidden layers per residual block (0: a plain MLP; see ``create_tower``)
     :param normalize_images: Whether to divide image observations by 255
@@ -44,10 +70,13 @@ class ContrastiveActor(Actor):
         features_dim: int,
         activation_fn: type[nn.Module] = nn.ReLU,
         min_std: float = 1e-6,
+        std_parameterization: str = "clamp",
         layer_norm: bool = False,
         residual_block_size: int = 0,
         normalize_images: bool = True,
     ):
+        if std_parameterization not in ACTOR_STDS:
+            raise ValueError(f"Unknown actor_std {std_parameterization!r}: choose one of {ACTOR_STDS}.")
         super().__init__(
             observation_space,
             action_space,
@@ -58,6 +87,7 @@ class ContrastiveActor(Actor):
             normalize_images=normalize_images,
         )
         self.min_std = min_std
+        self.std_parameterization = std_parameterization
         self.layer_norm = layer_norm
         self.residual_block_size = residual_block_size
         if layer_norm or residual_block_size > 0:
@@ -65,7 +95,12 @@ class ContrastiveActor(Actor):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(min_std=self.min_std, layer_norm=self.layer_norm, residual_block_size=self.residual_block_size)
+        data.update(
+            min_std=self.min_std,
+            std_parameterization=self.std_parameterization,
+            layer_norm=self.layer_norm,
+            residual_block_size=self.residual_block_size,
+        )
         return data
 
     def log_prob(self, obs: PyTorchObs, actions: th.Tensor) -> th.Tensor:
@@ -79,7 +114,10 @@ class ContrastiveActor(Actor):
 
     def get_action_dist_params(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
         latent_pi = self.latent_pi(self.extract_features(obs, self.features_extractor))
-        log_std = th.clamp(self.log_std(latent_pi), np.log(self.min_std), LOG_STD_MAX)  # type: ignore[operator]
+        if self.std_parameterization == "softplus":
+            log_std = th.log(F.softplus(self.log_std(latent_pi)) + self.min_std)  # type: ignore[operator]
+        else:
+            log_std = th.clamp(self.log_std(latent_pi), np.log(self.min_std), LOG_STD_MAX)  # type: ignore[operator]
         return self.mu(latent_pi), log_std, {}
 
 
@@ -258,6 +296,11 @@ class ContrastivePolicy(BasePolicy):
     :param target_critic: Whether to keep a Polyak-averaged copy of the critic (``critic_target``), which
         the TD objectives need; ``ContrastiveRL`` sets it from its ``loss``
     :param actor_min_std: Smallest standard deviation of the actor's Gaussian
+    :param actor_std: How the actor's std is made: ``"softplus"`` (the paper's code) or ``"clamp"`` (SAC's
+        clamped ``exp``). The default here is the one of models saved before the option; ``ContrastiveRL``
+        passes its own default (``POLICY_DEFAULTS``)
+    :param weight_init: Initial weights: ``"reference"`` (the paper's code: Glorot-uniform critic towers,
+        VarianceScaling(1, fan_in, uniform) actor, zero biases) or ``"torch"`` (PyTorch's defaults)
     :param state_keys: Observation keys of the state ``s``
     :param goal_key: Observation key of the commanded goal
     :param achieved_goal_key: Observation key of the goal a state achieves (same shape as ``goal_key``)
@@ -290,6 +333,8 @@ class ContrastivePolicy(BasePolicy):
         residual_block_size: int = 0,
         target_critic: bool = False,
         actor_min_std: float = 1e-6,
+        actor_std: str = "clamp",
+        weight_init: str = "torch",
         state_keys: Sequence[str] = STATE_KEYS,
         goal_key: str = GOAL_KEY,
         achieved_goal_key: str = ACHIEVED_GOAL_KEY,
@@ -300,6 +345,8 @@ class ContrastivePolicy(BasePolicy):
         optimizer_kwargs: dict[str, Any] | None = None,
     ):
         check_goal_env_spaces(observation_space, action_space, state_keys, goal_key, achieved_goal_key)
+        if weight_init not in WEIGHT_INITS:
+            raise ValueError(f"Unknown weight_init {weight_init!r}: choose one of {WEIGHT_INITS}.")
         if optimizer_kwargs is None and optimizer_class is th.optim.Adam:
             optimizer_kwargs = {"fused": True}
         super().__init__(
@@ -324,6 +371,8 @@ class ContrastivePolicy(BasePolicy):
         self.residual_block_size = residual_block_size
         self.target_critic = target_critic
         self.actor_min_std = actor_min_std
+        self.actor_std = actor_std
+        self.weight_init = weight_init
         self.state_keys = list(state_keys)
         self.goal_key = goal_key
         self.achieved_goal_key = achieved_goal_key
@@ -343,11 +392,18 @@ class ContrastivePolicy(BasePolicy):
             actor_extractor.features_dim,
             activation_fn=self.activation_fn,
             min_std=self.actor_min_std,
+            std_parameterization=self.actor_std,
             layer_norm=self.layer_norm,
             residual_block_size=self.residual_block_size,
             normalize_images=self.normalize_images,
         )
         self.critic = self.make_critic(state_space, goal_space, critic_arch)
+        if self.weight_init == "reference":
+            # The MLP heads only: image encoders keep their own (SB3's NatureCNN) initialisation.
+            for head in (self.actor.latent_pi, self.actor.mu, self.actor.log_std):
+                init_linear_layers(head, "fan_in")
+            for heads in (self.critic.phi_heads, self.critic.psi_heads):
+                init_linear_layers(heads, "fan_avg")
         self.critic_target: ContrastiveCritic | None = None
         if self.target_critic:
             self.critic_target = self.make_critic(state_space, goal_space, critic_arch)
@@ -412,6 +468,8 @@ class ContrastivePolicy(BasePolicy):
             residual_block_size=self.residual_block_size,
             target_critic=self.target_critic,
             actor_min_std=self.actor_min_std,
+            actor_std=self.actor_std,
+            weight_init=self.weight_init,
             state_keys=self.state_keys,
             goal_key=self.goal_key,
             achieved_goal_key=self.achieved_goal_key,

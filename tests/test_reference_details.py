@@ -1,0 +1,150 @@
+"""The details of the paper's code, as options: initial weights, the actor's std, the doubled actor batch."""
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+import torch as th
+from torch import nn
+
+from sb3_contrastive import ContrastiveRL
+from sb3_contrastive.crl.crl import POLICY_DEFAULTS
+from tests.conftest import FAST, make_point_env
+from tests.test_save_load import observations
+
+
+def linear_layers(module: nn.Module) -> list[nn.Linear]:
+    return [layer for layer in module.modules() if isinstance(layer, nn.Linear)]
+
+
+def make_model(**policy_kwargs) -> ContrastiveRL:
+    kwargs = {**FAST, "policy_kwargs": dict(net_arch=[256, 256], repr_dim=64, **policy_kwargs)}
+    return ContrastiveRL("MultiInputPolicy", make_point_env(), seed=0, **kwargs)
+
+
+def test_reference_init_statistics_per_layer():
+    policy = make_model(weight_init="reference").policy
+    critic_layers = [layer for heads in (policy.critic.phi_heads, policy.critic.psi_heads) for layer in linear_layers(heads)]
+    actor_layers = [*linear_layers(policy.actor.latent_pi), policy.actor.mu, policy.actor.log_std]
+    assert len(critic_layers) == 6 and len(actor_layers) == 4
+    for layers, fan in ((critic_layers, "fan_avg"), (actor_layers, "fan_in")):
+        for layer in layers:
+            fan_out, fan_in = layer.weight.shape
+            variance = 2.0 / (fan_in + fan_out) if fan == "fan_avg" else 1.0 / fan_in
+            bound = np.sqrt(3 * variance)
+            weights = layer.weight.detach().numpy()
+            assert np.abs(weights).max() <= bound, "uniform on [-bound, bound]"
+            assert np.abs(weights).max() > 0.95 * bound, "fills the range"
+            np.testing.assert_allclose(weights.var(), variance, rtol=0.15)
+            assert not layer.bias.detach().any(), "zero biases"
+    # PyTorch's default (kaiming uniform with a = sqrt(5)) has variance 1 / (3 fan_in) and non-zero biases.
+    torch_layer = linear_layers(make_model(weight_init="torch").policy.critic.phi_heads)[0]
+    np.testing.assert_allclose(torch_layer.weight.detach().numpy().var(), 1 / (3 * torch_layer.weight.shape[1]), rtol=0.15)
+    assert torch_layer.bias.detach().any()
+
+
+@pytest.mark.parametrize("actor_std", ["softplus", "clamp"])
+def test_actor_std_range_and_gradient_at_the_floor(actor_std):
+    actor = make_model(actor_std=actor_std, actor_min_std=1e-3).policy.actor
+    obs = {key: th.as_tensor(value) for key, value in observations(4).items()}
+    obs = {key: obs[key] for key in actor.observation_space.spaces}
+    with th.no_grad():
+        actor.log_std.bias.fill_(-30.0)  # pre-activations far below the floor
+    _, log_std, _ = actor.get_action_dist_params(obs)
+    std = log_std.exp()
+    np.testing.assert_allclose(std.detach().numpy(), 1e-3, rtol=1e-3)  # at the floor, not below it
+    std.sum().backward()
+    gradient = actor.log_std.bias.grad.abs().max().item()
+    if actor_std == "softplus":
+        assert gradient > 0, "softplus(x) + min_std still moves at the floor"
+    else:
+        assert gradient == 0, "exp(clamp(x)) has no gradient below the floor"
+    with th.no_grad():
+        actor.log_std.bias.fill_(30.0)
+        _, log_std, _ = actor.get_action_dist_params(obs)
+    # softplus grows without a cap (the squashing bounds the actions); the clamp stops at e^2.
+    assert (log_std > 2.0 + 1e-4).all() if actor_std == "softplus" else th.allclose(log_std, th.tensor(2.0))
+
+
+def test_unknown_options_are_refused():
+    with pytest.raises(ValueError, match="actor_std"):
+        make_model(actor_std="exp")
+    with pytest.raises(ValueError, match="weight_init"):
+        make_model(weight_init="xavier")
+
+
+def test_doubled_actor_batch_holds_own_then_random_goals():
+    model = ContrastiveRL(
+        "MultiInputPolicy", make_point_env(), seed=0, double_actor_batch=True, random_goal_fraction=0.25, **FAST
+    )
+    batch = 8
+    states = {"observation": th.arange(batch * 2, dtype=th.float32).reshape(batch, 2)}
+    features, goals = th.randn(batch, 5), th.randn(batch, 2)
+    psi = th.randn(1, batch, 4)
+    random_goals, random_psi = goals.roll(1, dims=0), psi.roll(1, dims=1)
+    actor_states, actor_features, actor_goals, actor_psi, weights = model._actor_batch(
+        states, features, goals, psi, random_goals, random_psi
+    )
+    assert actor_states["observation"].shape == (2 * batch, 2) and actor_features.shape == (2 * batch, 5)
+    assert th.equal(actor_states["observation"], th.cat([states["observation"]] * 2))
+    assert th.equal(actor_goals[:batch], goals), "first half: each row's own future goal"
+    assert th.equal(actor_goals[batch:], goals.roll(1, dims=0)), "second half: the previous row's goal"
+    assert th.equal(actor_psi, th.cat([psi, random_psi], dim=1))
+    assert th.equal(weights, th.tensor([0.75] * batch + [0.25] * batch))
+
+    model.double_actor_batch = False  # one goal per row, random with probability random_goal_fraction
+    actor_states, _, actor_goals, _, weights = model._actor_batch(states, features, goals, psi, random_goals, random_psi)
+    assert actor_states["observation"].shape == (batch, 2) and th.equal(weights, th.ones(batch))
+    own = (actor_goals == goals).all(1)
+    assert (own | (actor_goals == random_goals).all(1)).all()
+
+
+def test_doubled_actor_batch_trains_the_actor_on_twice_the_rows():
+    model = ContrastiveRL(
+        "MultiInputPolicy", make_point_env(), seed=0, double_actor_batch=True, random_goal_fraction=0.5, **FAST
+    ).learn(300)
+    # The last action distribution the actor built is the actor loss's: 2 B rows.
+    assert model.actor.action_dist.distribution.mean.shape == (2 * FAST["batch_size"], 2)
+
+
+def _strip_policy_kwargs(path, keys: list[str]) -> None:
+    """Rewrite a zip as one saved before ``keys`` existed: its policy_kwargs (plain JSON) lack them."""
+    with zipfile.ZipFile(path) as archive:
+        files = {name: archive.read(name) for name in archive.namelist()}
+    data = json.loads(files["data"])
+    assert set(keys) <= set(data["policy_kwargs"]), "a new zip records the options it was trained with"
+    for key in keys:
+        data["policy_kwargs"].pop(key)
+    files["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, content in files.items():
+            archive.writestr(name, content)
+
+
+def test_new_zips_record_the_defaults_and_old_zips_load_with_what_they_were_trained_with(tmp_path):
+    obs = observations()
+    new = ContrastiveRL("MultiInputPolicy", make_point_env(), seed=0, **FAST)
+    assert new.policy.actor.std_parameterization == POLICY_DEFAULTS["actor_std"] == "softplus"
+    new.save(tmp_path / "new")
+    assert ContrastiveRL.load(tmp_path / "new").policy.actor.std_parameterization == "softplus"
+
+    # A model trained before the options existed had SAC's clamped std and PyTorch's initialisation.
+    old = ContrastiveRL(
+        "MultiInputPolicy",
+        make_point_env(),
+        seed=0,
+        **{**FAST, "policy_kwargs": {**FAST["policy_kwargs"], "actor_std": "clamp"}},
+    ).learn(300)
+    old.save(tmp_path / "old")
+    _strip_policy_kwargs(tmp_path / "old.zip", ["actor_std", "weight_init"])
+    loaded = ContrastiveRL.load(tmp_path / "old")
+    assert loaded.policy.actor.std_parameterization == "clamp"
+    obs_tensor = {key: th.as_tensor(value) for key, value in obs.items()}
+    actor_obs = loaded.policy.actor_input(obs_tensor, obs_tensor["desired_goal"])
+    np.testing.assert_allclose(
+        loaded.actor.get_action_dist_params(actor_obs)[1].detach().numpy(),
+        old.actor.get_action_dist_params(actor_obs)[1].detach().numpy(),
+        rtol=1e-6,
+    )
+    np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], old.predict(obs, deterministic=True)[0], rtol=1e-6)
