@@ -1,13 +1,17 @@
 """Read an rl-zoo entry of an agent (ContrastiveRL's shipped config, or a baseline's) into keyword arguments."""
 
+import importlib
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import yaml
 from stable_baselines3 import SAC, TD3, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.noise import NormalActionNoise
+from torch import nn
 
 from sb3_contrastive import ContrastiveRL
 
@@ -20,7 +24,10 @@ ALGORITHMS: dict[str, tuple[type[BaseAlgorithm], Path]] = {
     "td3_her": (TD3, ROOT / "benchmarks" / "baselines" / "td3_her.yml"),
 }
 # Keys of the rl-zoo format that are not arguments of the algorithm.
-ZOO_ONLY = {"n_timesteps", "policy", "env_wrapper", "frame_stack", "n_envs", "callback", "monitor_kwargs"}
+ZOO_ONLY = {"n_timesteps", "policy", "frame_stack", "callback", "monitor_kwargs"}
+# Keys that say how to build the envs (kept by load_hyperparams, consumed by train_eval.make_envs):
+# rl-zoo's normalize, n_envs and env_wrapper, and vec_env_class ("dummy" or "subproc", rl-zoo's --vec-env).
+ENV_KEYS = ("normalize", "n_envs", "env_wrapper", "vec_env_class")
 # Yaml strings that rl-zoo evaluates, with the names its entries use.
 EVALUATED = {"policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs", "normalize"}
 
@@ -30,18 +37,28 @@ def load_hyperparams(env_id: str, algo: str = "contrastive_rl") -> tuple[int, di
     :param env_id: An env id with an entry in the algorithm's hyperparameter file
     :param algo: A key of ``ALGORITHMS``
     :return: The entry's ``n_timesteps`` and its algorithm keyword arguments; rl-zoo's ``noise_type`` /
-        ``noise_std`` (see ``make_action_noise``) and ``normalize`` (``VecNormalize``) are kept as they are
+        ``noise_std`` (see ``make_action_noise``) and the env keys ``ENV_KEYS`` are kept as they are
     """
     entries = yaml.safe_load(ALGORITHMS[algo][1].read_text())
     if env_id not in entries:
         raise KeyError(
             f"{ALGORITHMS[algo][1].name} has no entry for {env_id}: add one (rl-zoo format) to benchmark {algo} on it."
         )
-    entry = dict(entries[env_id])
+    entry = evaluate_strings(entries[env_id])
+    return int(entry["n_timesteps"]), {key: value for key, value in entry.items() if key not in ZOO_ONLY}
+
+
+def evaluate_strings(entry: dict[str, Any]) -> dict[str, Any]:
+    """
+    :param entry: Hyperparameters as an rl-zoo yaml (or a command line) gives them
+    :return: The same, with the strings of the keys rl-zoo evaluates (``policy_kwargs``, ...) evaluated
+    """
+    entry = dict(entry)
     for key in EVALUATED & entry.keys():
         if isinstance(entry[key], str):
-            entry[key] = eval(entry[key], {"HerReplayBuffer": HerReplayBuffer})  # rl-zoo's convention for these keys
-    return int(entry["n_timesteps"]), {key: value for key, value in entry.items() if key not in ZOO_ONLY}
+            # rl-zoo's convention for these keys; torch's nn for activation functions.
+            entry[key] = eval(entry[key], {"HerReplayBuffer": HerReplayBuffer, "nn": nn})
+    return entry
 
 
 def make_action_noise(hyperparams: dict[str, Any], n_actions: int) -> dict[str, Any]:
@@ -57,3 +74,29 @@ def make_action_noise(hyperparams: dict[str, Any], n_actions: int) -> dict[str, 
             raise ValueError(f"noise_type {noise_type!r} is not supported by the benchmarks: use 'normal'.")
         hyperparams["action_noise"] = NormalActionNoise(np.zeros(n_actions), noise_std * np.ones(n_actions))
     return hyperparams
+
+
+def make_wrapper(spec: str | dict[str, dict[str, Any]] | list[Any] | None) -> Callable[[gym.Env], gym.Env] | None:
+    """
+    :param spec: rl-zoo's ``env_wrapper``: a dotted class name (``"sb3_contrastive.envs.state_goals.FetchStateGoal"``),
+        a dict ``{name: kwargs}``, or a list of those, applied in order
+    :return: A function that wraps an env, or None for no wrapper
+    """
+    if spec is None:
+        return None
+    specs = spec if isinstance(spec, list) else [spec]
+    wrappers = []
+    for item in specs:
+        name, kwargs = next(iter(item.items())) if isinstance(item, dict) else (item, {})
+        module_name, _, class_name = name.rpartition(".")
+        try:
+            wrappers.append((getattr(importlib.import_module(module_name), class_name), kwargs or {}))
+        except (ImportError, AttributeError, ValueError) as error:
+            raise ValueError(f"env_wrapper {name!r} is not an importable 'module.Class' name: {error}.") from error
+
+    def wrap(env: gym.Env) -> gym.Env:
+        for wrapper_class, kwargs in wrappers:
+            env = wrapper_class(env, **kwargs)
+        return env
+
+    return wrap

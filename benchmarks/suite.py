@@ -5,6 +5,8 @@ own log folder, fanned out on this machine or a cluster, then aggregated into a 
     python -m benchmarks.suite quick [--seeds 0 1 2] [--workers 2]            # about 30 min on 2 cores
     python -m benchmarks.suite paper --launcher submitit --slurm-partition cpu  # 1M steps, 5 seeds: a cluster
     python -m benchmarks.suite objectives                                     # every critic objective
+    python -m benchmarks.suite ablations                                      # the paper code's details
+    python -m benchmarks.suite hard                                           # push: equal wall-clock
     python -m benchmarks.suite quick --report                                 # only aggregate what has run
 
 Jobs write ``benchmarks/results/<suite>/<env>/<agent>/seed_<seed>`` (SB3 CSV and tensorboard logs,
@@ -37,10 +39,44 @@ from sb3_contrastive.crl.crl import CRITIC_LOSSES
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
-# Agent name -> (algorithm of benchmarks.hyperparams.ALGORITHMS, hyperparameter overrides).
+# The defaults before the paper code's details were measured (explicit, so that the ablations mean the same
+# whatever the shipped defaults are), and those details, each added alone, then all of them together.
+PREVIOUS_DEFAULTS: dict[str, Any] = {
+    "policy_kwargs": {"actor_std": "clamp", "weight_init": "torch"},
+    "double_actor_batch": False,
+    "random_goal_fraction": 1.0,
+}
+REFERENCE_DETAILS: dict[str, dict[str, Any]] = {
+    "softplus_std": {"policy_kwargs": {"actor_std": "softplus"}},
+    "reference_init": {"policy_kwargs": {"weight_init": "reference"}},
+    "doubled_actor_batch": {"double_actor_batch": True, "random_goal_fraction": 0.5},
+    # Only FetchReach's yaml entry learns alpha; every other state entry already has alpha = 0.
+    "alpha0": {"ent_coef": 0.0},
+}
+
+
+def merge_settings(*settings: dict[str, Any]) -> dict[str, Any]:
+    """:return: The settings, later ones first, with their ``policy_kwargs`` merged rather than replaced"""
+    merged: dict[str, Any] = {}
+    for setting in settings:
+        policy_kwargs = {**merged.get("policy_kwargs", {}), **setting.get("policy_kwargs", {})}
+        merged.update(setting)
+        if policy_kwargs:
+            merged["policy_kwargs"] = policy_kwargs
+    return merged
+
+
+ABLATION_AGENTS: dict[str, dict[str, Any]] = {
+    "contrastive_rl_previous": PREVIOUS_DEFAULTS,
+    **{f"contrastive_rl_{name}": merge_settings(PREVIOUS_DEFAULTS, detail) for name, detail in REFERENCE_DETAILS.items()},
+    "contrastive_rl_reference": merge_settings(PREVIOUS_DEFAULTS, *REFERENCE_DETAILS.values()),
+}
+# Agent name -> (algorithm of benchmarks.hyperparams.ALGORITHMS, hyperparameter overrides); policy_kwargs
+# overrides are merged into the yaml's (train_eval).
 AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     "contrastive_rl": ("contrastive_rl", {}),
     **{f"contrastive_rl_{loss}": ("contrastive_rl", {"loss": loss}) for loss in CRITIC_LOSSES if loss != "nce"},
+    **{name: ("contrastive_rl", overrides) for name, overrides in ABLATION_AGENTS.items()},
     "sac_her": ("sac_her", {}),
     "td3_her": ("td3_her", {}),
 }
@@ -55,6 +91,7 @@ class Task:
     :param overrides: Hyperparameters set for every agent on this task (e.g. a shorter warm-up)
     :param seeds: Seeds of this task (default: the suite's)
     :param agents: Agents of this task (default: the suite's)
+    :param max_minutes: Wall-clock budget of each run (it stops there if ``steps`` are not reached first)
     """
 
     steps: int
@@ -63,6 +100,7 @@ class Task:
     overrides: dict[str, Any] = field(default_factory=dict)
     seeds: tuple[int, ...] | None = None
     agents: tuple[str, ...] | None = None
+    max_minutes: float | None = None
 
 
 @dataclass(frozen=True)
@@ -83,7 +121,7 @@ SUITES = {
     # About 30 minutes on 2 CPU cores: short budgets, 1,000 random steps instead of 10,000.
     "quick": Suite(
         tasks={
-            "FetchReach-v4": Task(8_000, 1_000, eval_episodes=30),
+            "FetchReach-v4": Task(8_000, 1_000, eval_episodes=30, agents=(*ABLATION_AGENTS, "sac_her", "td3_her")),
             "sb3_contrastive/PointSpiral11x11-v0": Task(15_000, 2_500, eval_episodes=30, overrides=QUICK_WARMUP),
             "sb3_contrastive/PointNineRooms-v0": Task(15_000, 2_500, eval_episodes=30, overrides=QUICK_WARMUP),
         },
@@ -128,6 +166,35 @@ SUITES = {
         agents=["contrastive_rl", *(f"contrastive_rl_{loss}" for loss in CRITIC_LOSSES if loss != "nce")],
         seeds=[0],
     ),
+    # The paper code's details, one at a time and together, on the fast rungs (benchmarks/RESULTS.md, "ablations").
+    "ablations": Suite(
+        tasks={
+            "sb3_contrastive/PointReach-v0": Task(10_000, 1_000, eval_episodes=30),
+            "FetchReach-v4": Task(8_000, 1_000, eval_episodes=30, agents=(*ABLATION_AGENTS, "sac_her", "td3_her")),
+            "sb3_contrastive/PointSpiral11x11-v0": Task(
+                15_000,
+                2_500,
+                eval_episodes=30,
+                overrides=QUICK_WARMUP,
+                agents=("contrastive_rl_previous", "contrastive_rl_reference"),
+            ),
+            "sb3_contrastive/PointNineRooms-v0": Task(
+                15_000,
+                2_500,
+                eval_episodes=30,
+                overrides=QUICK_WARMUP,
+                agents=("contrastive_rl_previous", "contrastive_rl_reference"),
+            ),
+        },
+        agents=[*(name for name in ABLATION_AGENTS if name != "contrastive_rl_alpha0"), "sac_her", "td3_her"],
+        seeds=[0, 1, 2],
+    ),
+    # FetchPush at equal wall-clock (30 minutes a run, two runs side by side), each agent with its yaml entry.
+    "hard": Suite(
+        tasks={"FetchPush-v4": Task(2_000_000, 10_000, max_minutes=30)},
+        agents=["contrastive_rl", "sac_her", "td3_her"],
+        seeds=[0, 1, 2],
+    ),
 }
 
 
@@ -147,7 +214,8 @@ class Job:
         return [
             sys.executable, "-m", "benchmarks.train_eval", "--env", self.env_id, "--algo", algo, "--seed", str(self.seed),
             "--steps", str(self.task.steps), "--eval-freq", str(self.task.eval_freq),
-            "--eval-episodes", str(self.task.eval_episodes), "--out", _from_root(self.out), "--set", *settings,
+            "--eval-episodes", str(self.task.eval_episodes), "--out", _from_root(self.out),
+            *(["--max-minutes", str(self.task.max_minutes)] if self.task.max_minutes else []), "--set", *settings,
         ]  # fmt: skip
 
 
@@ -224,6 +292,12 @@ def _mean_std(values: list[float]) -> str:
     return f"{np.mean(values):.2f} ± {np.std(values):.2f}" if len(values) > 1 else f"{values[0]:.2f}"
 
 
+def _steps_range(summaries: list[dict[str, Any]]) -> str:
+    """:return: The runs' env steps, or their range where a wall-clock budget stopped them at different steps"""
+    steps = sorted(s["steps"] for s in summaries)
+    return str(steps[0]) if steps[0] == steps[-1] else f"{steps[0]}-{steps[-1]}"
+
+
 def write_report(suite: Suite, results: Path) -> str:
     """
     Aggregate the summaries of a suite into ``table.md`` and one ``curves_<env>.png`` per task.
@@ -236,7 +310,8 @@ def write_report(suite: Suite, results: Path) -> str:
              "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
     commands, machines = [], set()
     for env_id, task in suite.tasks.items():
-        fig, ax = plt.subplots(figsize=(6, 3.6))
+        # Success against env steps and, where the runs recorded it, against training wall-clock seconds.
+        fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
         for agent in task.agents or suite.agents:
             summaries = [
                 json.loads(p.read_text())
@@ -246,18 +321,25 @@ def write_report(suite: Suite, results: Path) -> str:
                 continue
             final, any_step = [s["success_final"] for s in summaries], [s["success_any"] for s in summaries]
             lines.append(
-                f"| {env_id} | {agent} | {len(summaries)} | {summaries[0]['steps']} | {_mean_std(final)} "
-                f"| {_mean_std(any_step)} | {np.mean([s['train_seconds'] for s in summaries]):.0f} |"
+                f"| {env_id} | {agent} | {len(summaries)} | {_steps_range(summaries)} "
+                f"| {_mean_std(final)} | {_mean_std(any_step)} | {np.mean([s['train_seconds'] for s in summaries]):.0f} |"
             )
             commands.append(summaries[0].get("command", "").replace(f"{ROOT}/", ""))
             machines.update(s["machine"] for s in summaries if "machine" in s)
-            curves = np.array([s["curve_success_any"] for s in summaries])
+            # Runs stopped by a wall-clock budget evaluate different numbers of times: keep the common part.
+            n_points = min(len(s["curve_success_any"]) for s in summaries)
+            curves = np.array([s["curve_success_any"][:n_points] for s in summaries])
             mean, std = curves.mean(0), curves.std(0)
-            ax.plot(summaries[0]["curve_timesteps"], mean, label=f"{agent} ({len(summaries)} seeds)")
-            ax.fill_between(summaries[0]["curve_timesteps"], np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.15)
-        ax.set(xlabel="env steps", ylabel="success rate (any step)", ylim=(-0.02, 1.02), title=env_id)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+            x_axes = [np.array(summaries[0]["curve_timesteps"][:n_points])]
+            if all("curve_train_seconds" in s for s in summaries):
+                x_axes.append(np.mean([s["curve_train_seconds"][:n_points] for s in summaries], axis=0) / 60)
+            for ax, x in zip(axes, x_axes, strict=False):
+                ax.plot(x, mean, label=f"{agent} ({len(summaries)} seeds)")
+                ax.fill_between(x, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.15)
+        for ax, xlabel in zip(axes, ["env steps", "training wall-clock (minutes, mean over seeds)"], strict=True):
+            ax.set(xlabel=xlabel, ylabel="success rate (any step)", ylim=(-0.02, 1.02), title=env_id)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
         fig.tight_layout()
         fig.savefig(results / f"curves_{env_id.replace('/', '_')}.png", dpi=120)
         plt.close(fig)

@@ -29,15 +29,17 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import torch as th
+from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
-from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize, sync_envs_normalization
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize, sync_envs_normalization
 
-from benchmarks.hyperparams import ALGORITHMS, load_hyperparams, make_action_noise
+from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, evaluate_strings, load_hyperparams, make_action_noise, make_wrapper
 from sb3_contrastive.common.analysis import transfer_representations
+from sb3_contrastive.common.callbacks import WallClockBudget
 from sb3_contrastive.common.evaluation import GoalEvalCallback, evaluate_success
 
 gym.register_envs(gymnasium_robotics)
+VEC_ENV_CLASSES: dict[str, type[VecEnv]] = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}
 
 
 def machine() -> str:
@@ -49,16 +51,34 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, torch {th.__version__} ({th.get_num_threads()} threads)"
 
 
-def make_envs(env_id: str, normalize: bool | dict[str, Any], gamma: float, seed: int) -> tuple[VecEnv, VecEnv]:
+def make_envs(
+    env_id: str,
+    normalize: bool | dict[str, Any],
+    gamma: float,
+    seed: int,
+    n_envs: int = 1,
+    vec_env_class: str = "dummy",
+    env_wrapper: Any = None,
+) -> tuple[VecEnv, VecEnv]:
     """
     :param env_id: The env
     :param normalize: rl-zoo's ``normalize``: False, True, or ``VecNormalize`` keyword arguments
     :param gamma: Discount of the normalised returns
-    :param seed: Seed of the training env; the evaluation env gets ``seed + 1000``
+    :param seed: Seed of the training envs (env ``i`` gets ``seed + i``); the evaluation env gets ``seed + 1000``
+    :param n_envs: Number of training envs (rl-zoo's ``n_envs``); evaluation uses one
+    :param vec_env_class: ``"dummy"`` (one process) or ``"subproc"`` (one process per training env)
+    :param env_wrapper: rl-zoo's ``env_wrapper`` (see ``make_wrapper``), applied to every env
     :return: The training env and the evaluation env (its normalisation frozen, synced from training)
     """
-    env, eval_env = (DummyVecEnv([lambda: Monitor(gym.make(env_id))]) for _ in range(2))
-    eval_env.seed(seed + 1000)
+    if vec_env_class not in VEC_ENV_CLASSES:
+        raise ValueError(f"Unknown vec_env_class {vec_env_class!r}: choose one of {sorted(VEC_ENV_CLASSES)}.")
+    kwargs = dict(wrapper_class=make_wrapper(env_wrapper), monitor_kwargs={"info_keywords": ("is_success",)})
+    # Forked workers inherit the registered ids (sb3_contrastive's and gymnasium-robotics').
+    vec_env_kwargs = {"start_method": "fork"} if vec_env_class == "subproc" else None
+    env = make_vec_env(
+        env_id, n_envs, seed, vec_env_cls=VEC_ENV_CLASSES[vec_env_class], vec_env_kwargs=vec_env_kwargs, **kwargs
+    )  # type: ignore[arg-type]
+    eval_env = make_vec_env(env_id, 1, seed + 1000, vec_env_cls=DummyVecEnv, **kwargs)  # type: ignore[arg-type]
     if normalize:
         kwargs = {"gamma": gamma, **(normalize if isinstance(normalize, dict) else {})}
         env = VecNormalize(env, **kwargs)
@@ -76,34 +96,44 @@ def train_eval(
     eval_episodes: int = 50,
     algo: str = "contrastive_rl",
     init_from: Path | None = None,
+    max_minutes: float | None = None,
 ) -> dict[str, Any]:
     """
     :param env_id: Env with an entry in the algorithm's hyperparameter file
     :param seed: Seed of the model and (plus 1000) of the evaluation env
     :param out: Output folder
     :param steps: Env steps (default: the yaml's ``n_timesteps``)
-    :param overrides: Hyperparameters replacing the yaml's
+    :param overrides: Hyperparameters replacing the yaml's (``policy_kwargs`` are merged into the yaml's)
     :param eval_freq: Env steps between two evaluations
     :param eval_episodes: Deterministic episodes per evaluation
     :param algo: A key of ``benchmarks.hyperparams.ALGORITHMS``
     :param init_from: A ContrastiveRL zip whose phi and psi towers initialise the model (F.4 transfer)
+    :param max_minutes: Wall-clock budget of training: it stops there if ``steps`` are not reached first
     :return: The summary also written to ``summary.json``
     """
     algorithm_class = ALGORITHMS[algo][0]
     n_timesteps, hyperparams = load_hyperparams(env_id, algo)
-    hyperparams.update(overrides or {})
+    overrides = evaluate_strings(overrides or {})
+    if isinstance(overrides.get("policy_kwargs"), dict):  # merged into the yaml's (net_arch stays unless overridden)
+        overrides["policy_kwargs"] = {**hyperparams.get("policy_kwargs", {}), **overrides["policy_kwargs"]}
+    hyperparams.update(overrides)
     steps = steps or n_timesteps
     out.mkdir(parents=True, exist_ok=True)
-    env, eval_env = make_envs(env_id, hyperparams.pop("normalize", False), hyperparams.get("gamma", 0.99), seed)
+    env_settings = {key: hyperparams.pop(key) for key in ENV_KEYS if key in hyperparams}
+    env, eval_env = make_envs(env_id, gamma=hyperparams.get("gamma", 0.99), seed=seed, **{"normalize": False, **env_settings})
     hyperparams = make_action_noise(hyperparams, env.action_space.shape[0])
     model = algorithm_class("MultiInputPolicy", env, seed=seed, verbose=0, device="cpu", **hyperparams)
     if init_from is not None:
         transfer_representations(model, init_from)
     model.set_logger(configure(str(out), ["csv", "tensorboard"]))
-    callback = GoalEvalCallback(eval_env, eval_freq=eval_freq, n_eval_episodes=eval_episodes, log_path=str(out))
+    # EvalCallback counts calls, each of which is one step of every training env.
+    callback = GoalEvalCallback(
+        eval_env, eval_freq=max(eval_freq // env.num_envs, 1), n_eval_episodes=eval_episodes, log_path=str(out)
+    )
+    callbacks = [callback, *([WallClockBudget(60 * max_minutes, verbose=1)] if max_minutes else [])]
 
     start = time.perf_counter()
-    model.learn(steps, callback=callback, progress_bar=True)
+    model.learn(steps, callback=callbacks, progress_bar=True)
     train_seconds = time.perf_counter() - start
     model.save(out / "model")
     if isinstance(env, VecNormalize):
@@ -116,12 +146,15 @@ def train_eval(
         "env": env_id,
         "algo": algo,
         "seed": seed,
-        "steps": steps,
+        "steps": model.num_timesteps,
+        "n_envs": env.num_envs,
+        "max_minutes": max_minutes,
         "overrides": {key: repr(value) for key, value in (overrides or {}).items()},
         "init_from": None if init_from is None else str(init_from),
         "train_seconds": round(train_seconds, 1),
-        "env_steps_per_second": round(steps / train_seconds, 1),
+        "env_steps_per_second": round(model.num_timesteps / train_seconds, 1),
         "curve_timesteps": callback.evaluations_timesteps,
+        "curve_train_seconds": [round(seconds, 1) for seconds in callback.train_seconds_history],
         "curve_success_any": callback.success_any_history,
         "curve_success_final": [float(np.mean(s)) for s in callback.evaluations_successes],
         **final,
@@ -177,6 +210,7 @@ def main(env_id: str | None = None, results_name: str | None = None, description
     parser.add_argument("--eval-freq", type=int, default=2_500)
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--init-from", type=Path, default=None, help="a ContrastiveRL zip: initialise phi and psi from it")
+    parser.add_argument("--max-minutes", type=float, default=None, help="wall-clock budget of training")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
     out = args.out or Path("benchmarks/results") / (results_name or args.env.replace("/", "_")) / f"seed_{args.seed}"
@@ -190,6 +224,7 @@ def main(env_id: str | None = None, results_name: str | None = None, description
         args.eval_episodes,
         args.algo,
         args.init_from,
+        args.max_minutes,
     )
     print(
         f"{args.env}: success {summary['success_final']:.2f} (final step), {summary['success_any']:.2f} (any step) over "
