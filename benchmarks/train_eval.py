@@ -2,7 +2,8 @@
 Train one agent on one goal env with its rl-zoo hyperparameters (plus overrides), evaluate, save, plot.
 
     python -m benchmarks.train_eval --env FetchPush-v4 [--algo contrastive_rl] [--seed 0] [--steps N] \
-        [--set loss='"cpc"'] [--out DIR]
+        [--set loss='"cpc"' n_envs=4] [--max-minutes M] [--checkpoint-freq N] [--out DIR]
+    python -m benchmarks.train_eval --resume DIR   # a killed run goes on from its last checkpoint
 
 ``--algo`` is ``contrastive_rl`` (``zoo_hyperparams/contrastive_rl.yml``), ``sac_her`` or ``td3_her``
 (``benchmarks/baselines/``). Writes SB3's ``progress.csv`` and tensorboard events, ``model.zip``,
@@ -29,6 +30,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize, sync_envs_normalization
@@ -36,9 +38,11 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, evaluate_strings, load_hyperparams, make_action_noise, make_wrapper
 from sb3_contrastive.common.analysis import transfer_representations
 from sb3_contrastive.common.callbacks import WallClockBudget
+from sb3_contrastive.common.checkpoints import ResumableCheckpoint, latest_checkpoint, load_checkpoint
 from sb3_contrastive.common.evaluation import GoalEvalCallback, evaluate_success
 
 gym.register_envs(gymnasium_robotics)
+RUN_FILE = "run.json"  # the command line of a run, which --resume repeats
 VEC_ENV_CLASSES: dict[str, type[VecEnv]] = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}
 
 
@@ -97,6 +101,8 @@ def train_eval(
     algo: str = "contrastive_rl",
     init_from: Path | None = None,
     max_minutes: float | None = None,
+    checkpoint_freq: int | None = None,
+    resume: bool = False,
 ) -> dict[str, Any]:
     """
     :param env_id: Env with an entry in the algorithm's hyperparameter file
@@ -109,6 +115,8 @@ def train_eval(
     :param algo: A key of ``benchmarks.hyperparams.ALGORITHMS``
     :param init_from: A ContrastiveRL zip whose phi and psi towers initialise the model (F.4 transfer)
     :param max_minutes: Wall-clock budget of training: it stops there if ``steps`` are not reached first
+    :param checkpoint_freq: Env steps between two resumable checkpoints in ``out/checkpoints`` (None: none)
+    :param resume: Continue from the last checkpoint in ``out/checkpoints``, if there is one
     :return: The summary also written to ``summary.json``
     """
     algorithm_class = ALGORITHMS[algo][0]
@@ -122,19 +130,39 @@ def train_eval(
     env_settings = {key: hyperparams.pop(key) for key in ENV_KEYS if key in hyperparams}
     env, eval_env = make_envs(env_id, gamma=hyperparams.get("gamma", 0.99), seed=seed, **{"normalize": False, **env_settings})
     hyperparams = make_action_noise(hyperparams, env.action_space.shape[0])
-    model = algorithm_class("MultiInputPolicy", env, seed=seed, verbose=0, device="cpu", **hyperparams)
-    if init_from is not None:
-        transfer_representations(model, init_from)
-    model.set_logger(configure(str(out), ["csv", "tensorboard"]))
     # EvalCallback counts calls, each of which is one step of every training env.
     callback = GoalEvalCallback(
         eval_env, eval_freq=max(eval_freq // env.num_envs, 1), n_eval_episodes=eval_episodes, log_path=str(out)
     )
-    callbacks = [callback, *([WallClockBudget(60 * max_minutes, verbose=1)] if max_minutes else [])]
+    checkpoint = latest_checkpoint(out / "checkpoints") if resume else None
+    if checkpoint is None:
+        model = algorithm_class("MultiInputPolicy", env, seed=seed, verbose=0, device="cpu", **hyperparams)
+        if init_from is not None:
+            transfer_representations(model, init_from)
+        model.set_logger(configure(str(out), ["csv", "tensorboard"]))
+        seconds_before = 0.0
+    else:
+        model, state = load_checkpoint(algorithm_class, checkpoint, env, device="cpu")
+        callback.restore(state["evaluations"])
+        seconds_before = state["evaluations"]["seconds_now"][0]
+        # A log folder of its own: SB3's CSV logger would truncate the first part's progress.csv.
+        model.set_logger(configure(str(out / f"resumed_at_{model.num_timesteps}"), ["csv", "tensorboard"]))
+        print(f"Resuming {out} from {checkpoint} at {model.num_timesteps} env steps")
+    callbacks: list[BaseCallback] = [callback]
+    if max_minutes:
+        callbacks.append(WallClockBudget(max(60 * max_minutes - seconds_before, 1e-3), verbose=1))
+    checkpointer = None
+    if checkpoint_freq:
+        checkpointer = ResumableCheckpoint(checkpoint_freq, out / "checkpoints", lambda: {"evaluations": callback.history()})
+        callbacks.append(checkpointer)
 
     start = time.perf_counter()
-    model.learn(steps, callback=callbacks, progress_bar=True)
-    train_seconds = time.perf_counter() - start
+    model.learn(
+        max(steps - model.num_timesteps, 0), callback=callbacks, progress_bar=True, reset_num_timesteps=checkpoint is None
+    )
+    train_seconds = seconds_before + time.perf_counter() - start
+    if checkpointer is not None:
+        checkpointer.save()  # the end too: the finished run's model, buffer and history together
     model.save(out / "model")
     if isinstance(env, VecNormalize):
         env.save(str(out / "vecnormalize.pkl"))
@@ -202,7 +230,7 @@ def main(env_id: str | None = None, results_name: str | None = None, description
     :param description: Help text of the command
     """
     parser = argparse.ArgumentParser(description=description or __doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env", default=env_id, required=env_id is None)
+    parser.add_argument("--env", default=env_id, help="required unless --resume")
     parser.add_argument("--algo", default="contrastive_rl", choices=list(ALGORITHMS))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--steps", type=int, default=None, help="env steps (default: the yaml's n_timesteps)")
@@ -211,9 +239,24 @@ def main(env_id: str | None = None, results_name: str | None = None, description
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--init-from", type=Path, default=None, help="a ContrastiveRL zip: initialise phi and psi from it")
     parser.add_argument("--max-minutes", type=float, default=None, help="wall-clock budget of training")
+    parser.add_argument("--checkpoint-freq", type=int, default=None, help="env steps between resumable checkpoints")
+    parser.add_argument("--resume", type=Path, default=None, metavar="DIR", help="continue the killed run of folder DIR")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
+    if args.resume is not None:
+        run_file = args.resume / RUN_FILE
+        if not run_file.exists():
+            raise SystemExit(f"{args.resume} holds no {RUN_FILE}: --resume takes the --out folder of a train_eval run.")
+        sys.argv = [sys.argv[0], *json.loads(run_file.read_text())["argv"]]
+        args = parser.parse_args()
+        args.out, resume = args.out or args.resume, True
+    elif args.env is None:
+        parser.error("--env is required (or --resume DIR)")
+    else:
+        resume = False
     out = args.out or Path("benchmarks/results") / (results_name or args.env.replace("/", "_")) / f"seed_{args.seed}"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / RUN_FILE).write_text(json.dumps({"argv": sys.argv[1:]}))
     summary = train_eval(
         args.env,
         args.seed,
@@ -225,6 +268,8 @@ def main(env_id: str | None = None, results_name: str | None = None, description
         args.algo,
         args.init_from,
         args.max_minutes,
+        args.checkpoint_freq,
+        resume,
     )
     print(
         f"{args.env}: success {summary['success_final']:.2f} (final step), {summary['success_any']:.2f} (any step) over "

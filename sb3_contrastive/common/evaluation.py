@@ -56,8 +56,11 @@ class GoalEvalCallback(EvalCallback):
     SB3's ``EvalCallback`` that also logs ``eval/success_any``: the fraction of evaluation episodes that
     reached the goal at any step (``eval/success_rate`` is SB3's final-step success). The history is kept
     in ``success_any_history`` and saved with the other evaluations; ``train_seconds_history`` holds the
-    wall-clock seconds of training (evaluations excluded) at each evaluation.
+    wall-clock seconds of training (evaluations excluded) at each evaluation. ``history()`` returns all of
+    it, and ``restore(history)`` (before ``learn``) continues it, e.g. when a run resumes from a checkpoint.
     """
+
+    _restored: dict[str, list] | None = None
 
     def _init_callback(self) -> None:
         super()._init_callback()
@@ -66,6 +69,41 @@ class GoalEvalCallback(EvalCallback):
         self._tracker = SuccessTracker()
         self._start = time.perf_counter()
         self._eval_seconds = 0.0
+        self._seconds_before = 0.0
+        if self._restored is not None:
+            self.evaluations_timesteps = list(self._restored["timesteps"])
+            self.evaluations_results = list(self._restored["results"])
+            self.evaluations_length = list(self._restored["lengths"])
+            self.evaluations_successes = list(self._restored["successes"])
+            self.success_any_history = list(self._restored["success_any"])
+            self.train_seconds_history = list(self._restored["train_seconds"])
+            self._seconds_before = float(self._restored["seconds_now"][0])
+
+    def history(self) -> dict[str, list]:
+        """
+        :return: The evaluations so far and the training seconds until now, as JSON-serialisable lists
+        """
+        return {
+            "timesteps": [int(t) for t in self.evaluations_timesteps],
+            "results": [[float(r) for r in results] for results in self.evaluations_results],
+            "lengths": [[int(n) for n in lengths] for lengths in self.evaluations_length],
+            "successes": [[bool(s) for s in successes] for successes in self.evaluations_successes],
+            "success_any": list(self.success_any_history),
+            "train_seconds": list(self.train_seconds_history),
+            "seconds_now": [self.train_seconds()],
+        }
+
+    def restore(self, history: dict[str, list]) -> None:
+        """
+        :param history: A ``history()`` of an earlier run, continued by this callback's next ``learn``
+        """
+        self._restored = history
+
+    def train_seconds(self) -> float:
+        """
+        :return: Wall-clock seconds of training so far, evaluations excluded (restored runs included)
+        """
+        return self._seconds_before + time.perf_counter() - self._start - self._eval_seconds
 
     def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
         super()._log_success_callback(locals_, globals_)
@@ -85,7 +123,7 @@ class GoalEvalCallback(EvalCallback):
             return super()._on_step()
         self._tracker = SuccessTracker()
         started = time.perf_counter()
-        self.train_seconds_history.append(started - self._start - self._eval_seconds)
+        self.train_seconds_history.append(self.train_seconds())
         continue_training = super()._on_step()
         self._eval_seconds += time.perf_counter() - started
         return continue_training

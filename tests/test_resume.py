@@ -1,0 +1,76 @@
+"""A training process killed with SIGKILL resumes from its last checkpoint and loses nothing."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from stable_baselines3.common.save_util import load_from_pkl
+
+from sb3_contrastive.common.checkpoints import latest_checkpoint
+
+ROOT = Path(__file__).resolve().parents[1]
+STEPS, CHECKPOINT_FREQ, EPISODE = 4_000, 1_000, 50  # PointReach episodes: 50 steps
+COMMAND = [
+    sys.executable, "-m", "benchmarks.train_eval", "--env", "sb3_contrastive/PointReach-v0", "--steps", str(STEPS),
+    "--eval-freq", "500", "--eval-episodes", "3", "--checkpoint-freq", str(CHECKPOINT_FREQ),
+    "--set", "n_envs=3", "learning_starts=300", "buffer_size=60000", "batch_size=32", "gradient_steps=4",
+]  # fmt: skip
+
+
+def finished_episodes(buffer, env_idx: int) -> list[tuple[int, int]]:
+    """:return: (first row, transitions) of every finished episode of one column, in row order"""
+    rows = np.flatnonzero(buffer.episode_length[: buffer.column_pos[env_idx], env_idx] > 0)
+    starts = sorted({int(buffer.episode_start[row, env_idx]) for row in rows})
+    return [(start, int(buffer.episode_length[start, env_idx])) for start in starts]
+
+
+@pytest.mark.slow
+def test_killed_run_resumes_from_its_checkpoint(tmp_path):
+    out = tmp_path / "run"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    process = subprocess.Popen([*COMMAND, "--out", str(out)], cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while latest_checkpoint(out / "checkpoints") is None and process.poll() is None and time.time() < deadline:
+        time.sleep(0.2)
+    process.send_signal(signal.SIGKILL)  # mid-training, perhaps mid-episode or mid-save
+    process.wait()
+    assert not (out / "summary.json").exists(), "the run was killed before it finished"
+    checkpoint = latest_checkpoint(out / "checkpoints")
+    assert checkpoint is not None
+    before = load_from_pkl(checkpoint / "replay_buffer.pkl")
+    state = json.loads((checkpoint / "state.json").read_text())
+    assert state["num_timesteps"] >= CHECKPOINT_FREQ and state["evaluations"]["timesteps"]
+
+    result = subprocess.run(
+        [sys.executable, "-m", "benchmarks.train_eval", "--resume", str(out)], cwd=ROOT, env=env, capture_output=True, text=True
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "Resuming" in result.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    # Collection goes in rollouts of train_freq (16) steps of each of the 3 envs.
+    assert STEPS <= summary["steps"] < STEPS + 16 * 3, "the step count went on from the checkpoint to the budget"
+    timesteps = summary["curve_timesteps"]
+    assert timesteps[: len(state["evaluations"]["timesteps"])] == state["evaluations"]["timesteps"], "the curve goes on"
+    assert timesteps == sorted(timesteps) and timesteps[-1] > state["num_timesteps"]
+    assert len(summary["curve_train_seconds"]) == len(timesteps)
+
+    after = load_from_pkl(latest_checkpoint(out / "checkpoints") / "replay_buffer.pkl")
+    for env_idx in range(3):
+        kept = finished_episodes(before, env_idx)
+        end = int(before.column_pos[env_idx])
+        # The finished episodes of the checkpoint are there, state for state.
+        assert finished_episodes(after, env_idx)[: len(kept)] == kept
+        for key in before.observations:
+            np.testing.assert_array_equal(after.observations[key][:end, env_idx], before.observations[key][:end, env_idx])
+        # The episode the kill interrupted ends at its last stored state; the next one starts on its own row.
+        unfinished = int(before.current_states[env_idx])
+        if unfinished >= 2:
+            assert finished_episodes(after, env_idx)[len(kept)] == (end - unfinished, unfinished - 1)
+        assert int(after.episode_start[end, env_idx]) == end, "no episode is glued across the kill"
+        assert all(0 < length <= EPISODE for _, length in finished_episodes(after, env_idx))
