@@ -112,3 +112,13 @@ def test_train_eval_initialises_the_towers_from_a_zip(tmp_path):
     fresh = ContrastiveRL.load(tmp_path / "fresh" / "model.zip")
     source_phi, fresh_phi = source.critic.phi_heads.state_dict(), fresh.critic.phi_heads.state_dict()
     assert not all(th.equal(fresh_phi[key], value) for key, value in source_phi.items())
+
+
+def test_gpu_check_measures_every_figure_on_cpu():
+    from benchmarks.gpu_check import TASKS, check
+
+    results = check("cpu", seconds=0.2, n_envs=2, batch_size=16)
+    for name in TASKS:
+        assert results[f"{name}_updates_per_second"] > 0 and results[f"{name}_env_steps_per_second"] > 0
+    # A gradient update of the image towers (Nature CNN) costs more than one of the state MLPs.
+    assert results["image_updates_per_second"] < results["state_updates_per_second"]
