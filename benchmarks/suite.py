@@ -66,6 +66,7 @@ def merge_settings(*settings: dict[str, Any]) -> dict[str, Any]:
     return merged
 
 
+# "contrastive_rl" (no overrides) is the shipped defaults: the best combination measured.
 ABLATION_AGENTS: dict[str, dict[str, Any]] = {
     "contrastive_rl_previous": PREVIOUS_DEFAULTS,
     **{f"contrastive_rl_{name}": merge_settings(PREVIOUS_DEFAULTS, detail) for name, detail in REFERENCE_DETAILS.items()},
@@ -121,7 +122,9 @@ SUITES = {
     # About 30 minutes on 2 CPU cores: short budgets, 1,000 random steps instead of 10,000.
     "quick": Suite(
         tasks={
-            "FetchReach-v4": Task(8_000, 1_000, eval_episodes=30, agents=(*ABLATION_AGENTS, "sac_her", "td3_her")),
+            "FetchReach-v4": Task(
+                8_000, 1_000, eval_episodes=30, agents=(*ABLATION_AGENTS, "contrastive_rl", "sac_her", "td3_her")
+            ),
             "sb3_contrastive/PointSpiral11x11-v0": Task(15_000, 2_500, eval_episodes=30, overrides=QUICK_WARMUP),
             "sb3_contrastive/PointNineRooms-v0": Task(15_000, 2_500, eval_episodes=30, overrides=QUICK_WARMUP),
         },
@@ -170,7 +173,9 @@ SUITES = {
     "ablations": Suite(
         tasks={
             "sb3_contrastive/PointReach-v0": Task(10_000, 1_000, eval_episodes=30),
-            "FetchReach-v4": Task(8_000, 1_000, eval_episodes=30, agents=(*ABLATION_AGENTS, "sac_her", "td3_her")),
+            "FetchReach-v4": Task(
+                8_000, 1_000, eval_episodes=30, agents=(*ABLATION_AGENTS, "contrastive_rl", "sac_her", "td3_her")
+            ),
             "sb3_contrastive/PointSpiral11x11-v0": Task(
                 15_000,
                 2_500,
@@ -186,7 +191,12 @@ SUITES = {
                 agents=("contrastive_rl_previous", "contrastive_rl_reference"),
             ),
         },
-        agents=[*(name for name in ABLATION_AGENTS if name != "contrastive_rl_alpha0"), "sac_her", "td3_her"],
+        agents=[
+            *(name for name in ABLATION_AGENTS if name != "contrastive_rl_alpha0"),
+            "contrastive_rl",
+            "sac_her",
+            "td3_her",
+        ],
         seeds=[0, 1, 2],
     ),
     # FetchPush at equal wall-clock (30 minutes a run, two runs side by side), each agent with its yaml entry.

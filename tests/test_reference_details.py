@@ -129,7 +129,7 @@ def test_new_zips_record_the_defaults_and_old_zips_load_with_what_they_were_trai
     new.save(tmp_path / "new")
     assert ContrastiveRL.load(tmp_path / "new").policy.actor.std_parameterization == "softplus"
 
-    # A model trained before the options existed had SAC's clamped std and PyTorch's initialisation.
+    # A model trained before the option existed had SAC's clamped std.
     old = ContrastiveRL(
         "MultiInputPolicy",
         make_point_env(),
@@ -137,7 +137,7 @@ def test_new_zips_record_the_defaults_and_old_zips_load_with_what_they_were_trai
         **{**FAST, "policy_kwargs": {**FAST["policy_kwargs"], "actor_std": "clamp"}},
     ).learn(300)
     old.save(tmp_path / "old")
-    _strip_policy_kwargs(tmp_path / "old.zip", ["actor_std", "weight_init"])
+    _strip_policy_kwargs(tmp_path / "old.zip", ["actor_std"])
     loaded = ContrastiveRL.load(tmp_path / "old")
     assert loaded.policy.actor.std_parameterization == "clamp"
     obs_tensor = {key: th.as_tensor(value) for key, value in obs.items()}
@@ -148,3 +148,17 @@ def test_new_zips_record_the_defaults_and_old_zips_load_with_what_they_were_trai
         rtol=1e-6,
     )
     np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], old.predict(obs, deterministic=True)[0], rtol=1e-6)
+
+
+@pytest.mark.parametrize("preset", ["PAPER_TABLE_2", "PAPER_CODE"])
+def test_paper_settings_by_name_build_what_they_say(preset):
+    from sb3_contrastive import crl
+
+    settings = getattr(crl, preset)
+    model = ContrastiveRL(
+        "MultiInputPolicy", make_point_env(), **{**FAST, **settings, "policy_kwargs": settings.get("policy_kwargs")}
+    )
+    assert model.random_goal_fraction == settings["random_goal_fraction"] and model.ent_coef == 0.0
+    assert model.double_actor_batch == settings["double_actor_batch"]
+    expected_init = settings.get("policy_kwargs", {}).get("weight_init", "torch")
+    assert model.policy.weight_init == expected_init and model.policy.actor.std_parameterization == "softplus"

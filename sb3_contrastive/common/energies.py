@@ -13,8 +13,9 @@ def _squared_distances(phi: th.Tensor, psi: th.Tensor, pairwise: bool) -> th.Ten
     return (phi - psi).square().sum(-1)
 
 
-def energy(phi: th.Tensor, psi: th.Tensor, kind: str = "dot", log_temperature: th.Tensor | None = None,
-           pairwise: bool = True) -> th.Tensor:
+def energy(
+    phi: th.Tensor, psi: th.Tensor, kind: str = "dot", log_temperature: th.Tensor | None = None, pairwise: bool = True
+) -> th.Tensor:
     """
     :param phi: ``(n_critics, B, d)`` state-action representations
     :param psi: ``(n_critics, B, d)`` goal representations

@@ -1,4 +1,4 @@
-from sb3_contrastive.crl.crl import ContrastiveRL
+from sb3_contrastive.crl.crl import PAPER_CODE, PAPER_TABLE_2, ContrastiveRL
 from sb3_contrastive.crl.policies import ContrastivePolicy, MultiInputPolicy
 
-__all__ = ["ContrastivePolicy", "ContrastiveRL", "MultiInputPolicy"]
+__all__ = ["PAPER_CODE", "PAPER_TABLE_2", "ContrastivePolicy", "ContrastiveRL", "MultiInputPolicy"]

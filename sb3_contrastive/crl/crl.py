@@ -29,9 +29,21 @@ SelfContrastiveRL = TypeVar("SelfContrastiveRL", bound="ContrastiveRL")
 TD_LOSSES = ("nce+c_learning", "c_learning")
 CRITIC_LOSSES = ("nce", *INFONCE_DIRECTIONS, *TD_LOSSES)
 # Policy options that ContrastiveRL sets unless policy_kwargs does (benchmarks/RESULTS.md, "ablations"): the
-# paper's code's. They are passed here, not as the policy's defaults, so that zips saved before the options
-# existed (whose policy_kwargs lack them) load with the policy's defaults, i.e. with what they were trained with.
-POLICY_DEFAULTS: dict[str, Any] = {"actor_std": "softplus", "weight_init": "reference"}
+# paper code's softplus std (as good as the clamp on the fast tasks, and its gradient never dies). Passed here,
+# not as the policy's default, so that zips saved before the option existed (whose policy_kwargs lack it)
+# load with the clamped std they were trained with. The paper code's initialisation (weight_init="reference")
+# measured worse than PyTorch's on PointReach and FetchReach and stays an option.
+POLICY_DEFAULTS: dict[str, Any] = {"actor_std": "softplus"}
+# Settings by name, for ContrastiveRL(..., **PAPER_TABLE_2): the paper's Table 2 (online, state-based; its
+# actor trains on random goals only, with no entropy term), and the paper's code (contrastive/config.py,
+# networks.py and lp_contrastive.py for state tasks). The shipped defaults differ where they measured better.
+PAPER_TABLE_2: dict[str, Any] = {"random_goal_fraction": 1.0, "double_actor_batch": False, "ent_coef": 0.0}
+PAPER_CODE: dict[str, Any] = {
+    "random_goal_fraction": 0.5,
+    "double_actor_batch": True,
+    "ent_coef": 0.0,
+    "policy_kwargs": {"actor_std": "softplus", "weight_init": "reference"},
+}
 
 
 class ContrastiveRL(OffPolicyAlgorithm):
@@ -67,11 +79,13 @@ class ContrastiveRL(OffPolicyAlgorithm):
         the paper), or ``"auto"`` (``"auto_0.1"`` to start at 0.1) to learn it towards ``target_entropy``
     :param target_entropy: Target entropy when alpha is learned (``"auto"``: ``-dim(a)``, as for image tasks)
     :param random_goal_fraction: Fraction of actor-loss goals that are random goals (the goals of other
-        transitions of the batch); the rest are the transitions' own future goals. 1.0 in the paper
-        (Table 2), 0.0 offline (Table 3), 0.5 in the paper's code.
+        transitions of the batch); the rest are the transitions' own future goals. 0.5 as in the paper's code
+        (its Table 2 says 1.0, which measured worse on PointReach: benchmarks/RESULTS.md, "ablations"); 0.0
+        offline (Table 3).
     :param double_actor_batch: If True (the paper's code), the actor loss sees every row twice, with its own
         future goal and with a random goal, the two halves weighted ``1 - random_goal_fraction`` and
-        ``random_goal_fraction``; if False, each row gets one goal, random with probability ``random_goal_fraction``
+        ``random_goal_fraction``; if False, each row gets one goal, random with probability ``random_goal_fraction``.
+        Models saved before this option existed train on with the current default
     :param bc_coef: Weight of behaviour cloning in the actor loss, ``bc_coef * -log pi(a_data | s, g) +
         (1 - bc_coef) * actor_loss`` (0.05 for offline training in the paper's code; 0 online)
     :param relabel_epsilon: Filtered relabeling (Sec. 4.5): train only on transitions whose action is about
@@ -113,8 +127,8 @@ class ContrastiveRL(OffPolicyAlgorithm):
         tau: float = 0.005,
         ent_coef: str | float = 0.0,
         target_entropy: str | float = "auto",
-        random_goal_fraction: float = 1.0,
-        double_actor_batch: bool = False,
+        random_goal_fraction: float = 0.5,
+        double_actor_batch: bool = True,
         bc_coef: float = 0.0,
         relabel_epsilon: float | None = None,
         replay_buffer_class: type[EpisodicGoalBuffer] | None = None,

@@ -299,8 +299,9 @@ class ContrastivePolicy(BasePolicy):
     :param actor_std: How the actor's std is made: ``"softplus"`` (the paper's code) or ``"clamp"`` (SAC's
         clamped ``exp``). The default here is the one of models saved before the option; ``ContrastiveRL``
         passes its own default (``POLICY_DEFAULTS``)
-    :param weight_init: Initial weights: ``"reference"`` (the paper's code: Glorot-uniform critic towers,
-        VarianceScaling(1, fan_in, uniform) actor, zero biases) or ``"torch"`` (PyTorch's defaults)
+    :param weight_init: Initial weights: ``"torch"`` (PyTorch's defaults, which measured better) or
+        ``"reference"`` (the paper's code: Glorot-uniform critic towers, VarianceScaling(1, fan_in, uniform)
+        actor, zero biases)
     :param state_keys: Observation keys of the state ``s``
     :param goal_key: Observation key of the commanded goal
     :param achieved_goal_key: Observation key of the goal a state achieves (same shape as ``goal_key``)
