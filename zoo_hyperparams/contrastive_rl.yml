@@ -34,7 +34,8 @@ FetchPickAndPlace-v4:
   monitor_kwargs: "dict(info_keywords=('is_success',))"
 
 # Image Fetch (64x64 camera images; the goal is an image of the scene at the goal). Image-task settings
-# of Table 2: train-collect interval 64 and a learned entropy coefficient.
+# of Table 2: train-collect interval 64 and a learned entropy coefficient, towards the paper code's target
+# entropy of 0 (its config.py; not -dim(a)). Not measured here: image runs need a GPU to reach their budgets.
 sb3_contrastive/FetchReachImage-v0: &fetch_image
   n_timesteps: !!float 1e6
   policy: 'MultiInputPolicy'
@@ -42,6 +43,7 @@ sb3_contrastive/FetchReachImage-v0: &fetch_image
   train_freq: 64
   gradient_steps: 64
   ent_coef: 'auto'
+  target_entropy: 0.0
 
 sb3_contrastive/FetchPushImage-v0:
   <<: *fetch_image
@@ -63,13 +65,14 @@ sb3_contrastive/PointSpiral11x11-v0: &point_maze
 sb3_contrastive/PointNineRooms-v0:
   <<: *point_maze
 
-# Image tasks (Table 2): train-collect interval 64 and a learned entropy coefficient (target -dim(a)).
+# Image tasks (Table 2): train-collect interval 64 and a learned entropy coefficient (target 0, as above).
 sb3_contrastive/PointSpiral11x11Image-v0: &point_maze_image
   <<: *point_maze
   n_timesteps: !!float 1e6
   train_freq: 64
   gradient_steps: 64
   ent_coef: 'auto'
+  target_entropy: 0.0
 
 sb3_contrastive/PointNineRoomsImage-v0:
   <<: *point_maze_image
@@ -89,12 +92,13 @@ sb3_contrastive/SawyerPush-v0: &sawyer
 sb3_contrastive/SawyerBin-v0:
   <<: *sawyer
 
-# Image tasks (Table 2): train-collect interval 64 and a learned entropy coefficient (target -dim(a)).
+# Image tasks (Table 2): train-collect interval 64 and a learned entropy coefficient (target 0, as above).
 sb3_contrastive/SawyerPushImage-v0: &sawyer_image
   <<: *sawyer
   train_freq: 64
   gradient_steps: 64
   ent_coef: 'auto'
+  target_entropy: 0.0
 
 sb3_contrastive/SawyerBinImage-v0:
   <<: *sawyer_image
