@@ -6,7 +6,7 @@ own log folder, fanned out on this machine or a cluster, then aggregated into a 
     python -m benchmarks.suite paper --launcher submitit --slurm-partition cpu  # 1M steps, 5 seeds: a cluster
     python -m benchmarks.suite objectives                                     # every critic objective
     python -m benchmarks.suite ablations                                      # the paper code's details
-    python -m benchmarks.suite hard                                           # push: equal wall-clock
+    python -m benchmarks.suite fetch_push                                     # push: equal wall-clock
     python -m benchmarks.suite quick --report                                 # only aggregate what has run
 
 Jobs write ``benchmarks/results/<suite>/<env>/<agent>/seed_<seed>`` (SB3 CSV and tensorboard logs,
@@ -78,6 +78,11 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     "contrastive_rl": ("contrastive_rl", {}),
     **{f"contrastive_rl_{loss}": ("contrastive_rl", {"loss": loss}) for loss in CRITIC_LOSSES if loss != "nce"},
     **{name: ("contrastive_rl", overrides) for name, overrides in ABLATION_AGENTS.items()},
+    # The paper code's details with the goal the ids give (the object's position) instead of the yaml's env_wrapper.
+    "contrastive_rl_reference_object_goal": (
+        "contrastive_rl",
+        merge_settings(ABLATION_AGENTS["contrastive_rl_reference"], {"env_wrapper": None}),
+    ),
     "sac_her": ("sac_her", {}),
     "td3_her": ("td3_her", {}),
 }
@@ -176,20 +181,17 @@ SUITES = {
             "FetchReach-v4": Task(
                 8_000, 1_000, eval_episodes=30, agents=(*ABLATION_AGENTS, "contrastive_rl", "sac_her", "td3_her")
             ),
-            "sb3_contrastive/PointSpiral11x11-v0": Task(
-                15_000,
-                2_500,
-                eval_episodes=30,
-                overrides=QUICK_WARMUP,
-                agents=("contrastive_rl_previous", "contrastive_rl_reference"),
-            ),
-            "sb3_contrastive/PointNineRooms-v0": Task(
-                15_000,
-                2_500,
-                eval_episodes=30,
-                overrides=QUICK_WARMUP,
-                agents=("contrastive_rl_previous", "contrastive_rl_reference"),
-            ),
+            # The mazes: the first defaults against the shipped ones (the baselines ran in the quick suite).
+            **{
+                env_id: Task(
+                    15_000,
+                    2_500,
+                    eval_episodes=30,
+                    overrides=QUICK_WARMUP,
+                    agents=("contrastive_rl_previous", "contrastive_rl"),
+                )
+                for env_id in ["sb3_contrastive/PointSpiral11x11-v0", "sb3_contrastive/PointNineRooms-v0"]
+            },
         },
         agents=[
             *(name for name in ABLATION_AGENTS if name != "contrastive_rl_alpha0"),
@@ -199,11 +201,19 @@ SUITES = {
         ],
         seeds=[0, 1, 2],
     ),
-    # FetchPush at equal wall-clock (30 minutes a run, two runs side by side), each agent with its yaml entry.
-    "hard": Suite(
+    # FetchPush at equal wall-clock (30 minutes a run, two runs side by side): the goal and the paper code's
+    # details (benchmarks/RESULTS.md, "FetchPush"), and the baselines, each with its yaml entry.
+    "fetch_push": Suite(
         tasks={"FetchPush-v4": Task(2_000_000, 10_000, max_minutes=30)},
-        agents=["contrastive_rl", "sac_her", "td3_her"],
-        seeds=[0, 1, 2],
+        agents=[
+            "contrastive_rl",
+            "contrastive_rl_previous",
+            "contrastive_rl_reference",
+            "contrastive_rl_reference_object_goal",
+            "sac_her",
+            "td3_her",
+        ],
+        seeds=[0],
     ),
 }
 

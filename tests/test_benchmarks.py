@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch as th
 
-from benchmarks.hyperparams import ALGORITHMS, load_hyperparams, make_action_noise
+from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, load_hyperparams, make_action_noise
 from benchmarks.suite import AGENTS, SUITES, Suite, Task, launch, suite_jobs, write_report
 from benchmarks.train_eval import make_envs, train_eval
 from sb3_contrastive import ContrastiveRL
@@ -31,7 +31,8 @@ def test_every_suite_names_registered_envs_and_configured_agents(name):
             _, hyperparams = load_hyperparams(env_id, algo)
             hyperparams = {**hyperparams, **task.overrides, **overrides}
             # Every entry builds its agent on the envs train_eval makes (a small buffer: no training here).
-            env, _ = make_envs(env_id, hyperparams.pop("normalize", False), hyperparams.get("gamma", 0.99), seed=0)
+            env_settings = {key: hyperparams.pop(key) for key in ENV_KEYS if key in hyperparams}
+            env, _ = make_envs(env_id, gamma=hyperparams.get("gamma", 0.99), seed=0, **{"normalize": False, **env_settings})
             hyperparams = make_action_noise(hyperparams, env.action_space.shape[0])
             ALGORITHMS[algo][0]("MultiInputPolicy", env, **{**hyperparams, "buffer_size": 1_000}, device="cpu")
 
@@ -122,3 +123,25 @@ def test_gpu_check_measures_every_figure_on_cpu():
         assert results[f"{name}_updates_per_second"] > 0 and results[f"{name}_env_steps_per_second"] > 0
     # A gradient update of the image towers (Nature CNN) costs more than one of the state MLPs.
     assert results["image_updates_per_second"] < results["state_updates_per_second"]
+
+
+@pytest.mark.slow
+def test_train_eval_vectorises_wraps_merges_policy_kwargs_and_keeps_its_wall_clock_budget(tmp_path):
+    overrides = {
+        "n_envs": 2, "vec_env_class": "subproc", "env_wrapper": "sb3_contrastive.envs.state_goals.FetchStateGoal",
+        "learning_starts": 50, "buffer_size": 5_000, "batch_size": 16, "policy_kwargs": {"repr_dim": 8},
+    }  # fmt: skip
+    summary = train_eval(
+        "FetchPush-v4", 0, tmp_path / "run", 10**6, overrides, eval_freq=100, eval_episodes=1, max_minutes=0.5
+    )
+    assert summary["n_envs"] == 2 and 100 <= summary["steps"] < 10**6, "the budget stopped it"
+    assert 30 <= summary["train_seconds"] < 60
+    seconds = summary["curve_train_seconds"]
+    assert len(seconds) == len(summary["curve_timesteps"]) >= 1 and seconds == sorted(seconds) and seconds[-1] < 31
+    model = ContrastiveRL.load(tmp_path / "run" / "model.zip")
+    assert model.observation_space["desired_goal"].shape == (25,), "trained on the wrapper's whole-state goals"
+    assert model.policy_kwargs["repr_dim"] == 8 and model.policy.critic.phi_heads[0][-1].out_features == 8
+    # Each evaluation is eval_freq env steps apart, counted over both envs.
+    assert np.diff(summary["curve_timesteps"]).tolist() == [100] * (len(seconds) - 1)
+    with pytest.raises(ValueError, match="vec_env_class"):
+        train_eval("FetchPush-v4", 0, tmp_path / "bad", 100, {"vec_env_class": "threads"})

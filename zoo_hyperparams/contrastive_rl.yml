@@ -22,6 +22,15 @@ FetchPush-v4:
   n_timesteps: !!float 1e6
   policy: 'MultiInputPolicy'
   monitor_kwargs: "dict(info_keywords=('is_success',))"
+  # The paper code's goal: the whole 25-d state, the commanded goal holding the target at the gripper's
+  # and at the block's slots (benchmarks/RESULTS.md, "FetchPush": the block-only goal stays at the
+  # zero-action rate).
+  env_wrapper: sb3_contrastive.envs.state_goals.FetchStateGoal
+  # For a CPU box: 4 envs and 32 updates per 64 env steps (update-to-data ratio 1/2, ~95 env steps/s beside
+  # another run on 2 cores) instead of the paper's 1 update per env step.
+  n_envs: 4
+  train_freq: 16
+  gradient_steps: 32
 
 FetchSlide-v4:
   n_timesteps: !!float 1e6

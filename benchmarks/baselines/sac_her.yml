@@ -23,15 +23,19 @@ FetchReach-v4: &fetch
 sb3_contrastive/PointReach-v0:
   <<: *fetch
 
-FetchPush-v4: &long
+sb3_contrastive/PointSpiral11x11-v0: &long
   <<: *fetch
   n_timesteps: !!float 1e6
   gamma: 0.99
   learning_rate: !!float 3e-4
   policy_kwargs: "dict(net_arch=[256, 256])"
 
-sb3_contrastive/PointSpiral11x11-v0:
+FetchPush-v4:
   <<: *long
+  # The envs and update-to-data ratio of ContrastiveRL's entry: 4 envs, 32 updates per 64 env steps.
+  n_envs: 4
+  train_freq: 16
+  gradient_steps: 32
 sb3_contrastive/PointNineRooms-v0:
   <<: *long
 sb3_contrastive/AntUMaze-v0:
