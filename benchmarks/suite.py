@@ -312,6 +312,17 @@ def _mean_std(values: list[float]) -> str:
     return f"{np.mean(values):.2f} ± {np.std(values):.2f}" if len(values) > 1 else f"{values[0]:.2f}"
 
 
+def _steps_to(summaries: list[dict[str, Any]], level: float) -> str:
+    """:return: Mean over seeds of the first evaluation's env steps at ``level`` any-step success ("-" if one never does)"""
+    first = [
+        next((t for t, success in zip(s["curve_timesteps"], s["curve_success_any"], strict=True) if success >= level), None)
+        for s in summaries
+    ]
+    if None in first:
+        return f"- ({sum(t is not None for t in first)} of {len(first)} seeds)"
+    return f"{np.mean(first):.0f}"
+
+
 def _steps_range(summaries: list[dict[str, Any]]) -> str:
     """:return: The runs' env steps, or their range where a wall-clock budget stopped them at different steps"""
     steps = sorted(s["steps"] for s in summaries)
@@ -326,8 +337,9 @@ def write_report(suite: Suite, results: Path) -> str:
     :param results: Its results folder
     :return: The markdown table
     """
-    lines = ["| task | agent | seeds | steps | success (final step) | success (any step) | wall time (s) |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    columns = ["task", "agent", "seeds", "steps", "success (final step)", "success (any step)", "wall time (s)",
+               "env steps to 0.9 (any step)"]  # fmt: skip
+    lines = ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns)]
     commands, machines = [], set()
     for env_id, task in suite.tasks.items():
         # Success against env steps and, where the runs recorded it, against training wall-clock seconds.
@@ -342,7 +354,8 @@ def write_report(suite: Suite, results: Path) -> str:
             final, any_step = [s["success_final"] for s in summaries], [s["success_any"] for s in summaries]
             lines.append(
                 f"| {env_id} | {agent} | {len(summaries)} | {_steps_range(summaries)} "
-                f"| {_mean_std(final)} | {_mean_std(any_step)} | {np.mean([s['train_seconds'] for s in summaries]):.0f} |"
+                f"| {_mean_std(final)} | {_mean_std(any_step)} | {np.mean([s['train_seconds'] for s in summaries]):.0f} "
+                f"| {_steps_to(summaries, 0.9)} |"
             )
             commands.append(summaries[0].get("command", "").replace(f"{ROOT}/", ""))
             machines.update(s["machine"] for s in summaries if "machine" in s)
