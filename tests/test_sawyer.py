@@ -83,6 +83,27 @@ def test_bin_goals_on_the_segment_from_the_cube_to_the_target_bin():
     assert 0.0 <= min(fractions) < 0.1 and 0.9 < max(fractions) <= 1.0
 
 
+def test_air_bin_goals_as_the_paper_code_draws_them():
+    env = SawyerGoalEnv("bin", bin_goals="air")
+    centre = env.data.body("bin_goal").xpos[:2].copy()
+    heights, progress = [], []
+    for seed in range(200):
+        obs, _ = env.reset(seed=seed)
+        start, goal = obs["achieved_goal"][:2], obs["desired_goal"]
+        heights.append(goal[2])
+        # In xy: a point of the segment from the start to the centre moved by at most 5 cm per axis.
+        axis = centre - start
+        along = np.dot(goal[:2] - start, axis) / np.dot(axis, axis)
+        across = np.linalg.norm(goal[:2] - start - along * axis)
+        assert across <= 0.05 * np.sqrt(2) + 1e-9
+        progress.append(along)
+    assert 0.03 <= min(heights) < 0.035 and 0.115 < max(heights) <= 0.12, "uniform heights in [0.03, 0.12]"
+    assert min(progress) < 0.1 and max(progress) > 0.9, "the whole segment is covered"
+    assert SawyerGoalEnv("bin").reset(seed=0)[0]["desired_goal"][2] < 0.031, "table goals stay at the cube's height"
+    with pytest.raises(ValueError, match="bin_goals"):
+        SawyerGoalEnv("bin", bin_goals="shelf")
+
+
 @pytest.mark.parametrize("task", TASKS)
 def test_success_within_five_centimetres_on_hand_placed_states(task):
     env = SawyerGoalEnv(task)

@@ -33,6 +33,9 @@ STATE_GOAL_OBJECT = slice(4, 7)
 COMMANDED_HAND_OFFSET = {"push": np.zeros(3), "bin": np.array([0.0, 0.0, 0.03])}
 COMMANDED_GRIPPER = {"push": 0.5, "bin": 0.4}
 GOALS = ("object", "state")
+# bin_goals="air" (the paper's code): the target bin's centre jittered by up to 5 cm on each axis, a uniform
+# point of the segment to it from the cube's start, at a height drawn uniformly in [0.03, 0.12] m.
+AIR_GOAL_JITTER, AIR_GOAL_HEIGHT = 0.05, (0.03, 0.12)
 
 
 class SawyerGoalEnv(gym.Env):
@@ -67,6 +70,9 @@ class SawyerGoalEnv(gym.Env):
     :param image: Whether observations and goals are images instead of states
     :param goal: ``"object"`` (the object's xyz) or ``"state"`` (the paper's 7-d hand, gripper and object);
         state observations only
+    :param bin_goals: Bin goals ``"table"`` (on the segment, at the cube's resting height) or ``"air"`` (the
+        paper's code: the segment's end jittered by 5 cm, the height uniform in [0.03, 0.12] m, so the cube must
+        be lifted)
     :param image_size: Side of the images, in pixels
     :param distance_threshold: Success radius, in metres (5 cm in the paper)
     :param render_mode: ``"rgb_array"`` (the camera of the images) or None
@@ -79,6 +85,7 @@ class SawyerGoalEnv(gym.Env):
         task: str = "push",
         image: bool = False,
         goal: str = "object",
+        bin_goals: str = "table",
         image_size: int = 64,
         distance_threshold: float = 0.05,
         render_mode: str | None = None,
@@ -91,7 +98,10 @@ class SawyerGoalEnv(gym.Env):
 
         self.task = task
         self.image = image
+        if bin_goals not in ("table", "air"):
+            raise ValueError(f"Unknown bin_goals {bin_goals!r}: expected 'table' or 'air'.")
         self.goal = goal
+        self.bin_goals = bin_goals
         self.image_size = image_size
         self.distance_threshold = distance_threshold
         self.render_mode = render_mode
@@ -184,6 +194,11 @@ class SawyerGoalEnv(gym.Env):
                 xy = self.np_random.uniform(PUSH_GOAL_LOW, PUSH_GOAL_HIGH)
                 if np.linalg.norm(xy - start[:2]) >= PUSH_MIN_DISTANCE:
                     return np.array([xy[0], xy[1], start[2]])
+        if self.bin_goals == "air":
+            target = self.data.body("bin_goal").xpos + self.np_random.uniform(-AIR_GOAL_JITTER, AIR_GOAL_JITTER, 3)
+            goal = start + self.np_random.uniform() * (target - start)
+            goal[2] = self.np_random.uniform(*AIR_GOAL_HEIGHT)
+            return goal
         target = np.array([*self.data.body("bin_goal").xpos[:2], start[2]])  # both bins' floors are level
         return start + self.np_random.uniform() * (target - start)
 
