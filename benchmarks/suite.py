@@ -369,6 +369,12 @@ def write_report(suite: Suite, results: Path) -> str:
             for ax, x in zip(axes, x_axes, strict=False):
                 ax.plot(x, mean, label=f"{agent} ({len(summaries)} seeds)")
                 ax.fill_between(x, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.15)
+        # The never-moving policy on the same evaluation episodes, where benchmarks.zero_action has written it.
+        floor_file = results / f"zero_action_{env_id.replace('/', '_')}.json"
+        if floor_file.exists():
+            floor = json.loads(floor_file.read_text())
+            steps = np.arange(1, len(floor) + 1) * task.eval_freq
+            axes[0].plot(steps, floor, color="grey", linestyle="--", label="zero action (same episodes)")
         for ax, xlabel in zip(axes, ["env steps", "training wall-clock (minutes, mean over seeds)"], strict=True):
             ax.set(xlabel=xlabel, ylabel="success rate (any step)", ylim=(-0.02, 1.02), title=env_id)
             ax.grid(alpha=0.3)
