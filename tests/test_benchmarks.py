@@ -56,7 +56,8 @@ def test_local_launcher_runs_each_job_in_its_own_folder_once_and_reports(tmp_pat
     launch(jobs, "local", workers=2)
     for job in jobs:
         summary = json.loads((job.out / "summary.json").read_text())
-        assert summary["algo"] == AGENTS[job.agent][0] and summary["seed"] == job.seed and summary["steps"] == 600
+        # The env steps taken: SB3 collects whole rollouts (ContrastiveRL's train_freq is 16 steps).
+        assert summary["algo"] == AGENTS[job.agent][0] and summary["seed"] == job.seed and 600 <= summary["steps"] < 616
         assert len(summary["curve_success_any"]) == 2 and "--algo" in summary["command"] and "cores" in summary["machine"]
         assert (job.out / "progress.csv").stat().st_size > 0 and list(job.out.glob("events.out.tfevents.*"))
     stamps = [(job.out / "summary.json").stat().st_mtime for job in jobs]
