@@ -34,7 +34,9 @@ def finished_episodes(buffer, env_idx: int) -> list[tuple[int, int]]:
 def test_killed_run_resumes_from_its_checkpoint(tmp_path):
     out = tmp_path / "run"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    process = subprocess.Popen([*COMMAND, "--out", str(out)], cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    process = subprocess.Popen(
+        [*COMMAND, "--out", str(out)], cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     deadline = time.time() + 300
     while latest_checkpoint(out / "checkpoints") is None and process.poll() is None and time.time() < deadline:
         time.sleep(0.2)
@@ -48,7 +50,11 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path):
     assert state["num_timesteps"] >= CHECKPOINT_FREQ and state["evaluations"]["timesteps"]
 
     result = subprocess.run(
-        [sys.executable, "-m", "benchmarks.train_eval", "--resume", str(out)], cwd=ROOT, env=env, capture_output=True, text=True
+        [sys.executable, "-m", "benchmarks.train_eval", "--resume", str(out)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
     )
     assert result.returncode == 0, result.stderr[-3000:]
     assert "Resuming" in result.stdout
