@@ -77,7 +77,7 @@ def test_sawyer_state_goal_layout(task, hand_offset, gripper):
         np.testing.assert_array_equal(obs["observation"], plain_obs["observation"])
         np.testing.assert_array_equal(obs["achieved_goal"], plain_obs["observation"][:7])  # hand, gripper, object
         target = plain_obs["desired_goal"]
-        np.testing.assert_allclose(obs["desired_goal"], [*([*target, 0, 0, hand_offset]), gripper, *target])
+        np.testing.assert_allclose(obs["desired_goal"], [*(target + np.array([0.0, 0.0, hand_offset])), gripper, *target])
         assert info.get("is_success") == plain_info.get("is_success")
     # The reward reads the object's entries only: a goal whose hand and gripper entries differ still counts.
     goal = obs["desired_goal"].copy()
