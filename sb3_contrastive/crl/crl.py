@@ -392,15 +392,15 @@ class ContrastiveRL(OffPolicyAlgorithm):
         """
         n_rows = len(goals)
         if self.double_actor_batch and 0.0 < self.random_goal_fraction < 1.0:
-            weights = th.cat(
-                [th.full((n_rows,), 1.0 - self.random_goal_fraction), th.full((n_rows,), self.random_goal_fraction)]
-            )
+            # Built on the batch's device: no host-to-device copy per gradient step.
+            fractions = th.tensor([1.0 - self.random_goal_fraction, self.random_goal_fraction], device=goals.device)
+            weights = fractions.repeat_interleave(n_rows)
             return (
                 {key: th.cat([value, value]) for key, value in states.items()},
                 th.cat([state_features, state_features]),
                 th.cat([goals, random_goals]),
                 th.cat([psi, random_psi], dim=1),
-                weights.to(goals.device),
+                weights,
             )
         actor_goals, actor_psi = random_goals, random_psi
         if self.random_goal_fraction < 1.0:
