@@ -215,6 +215,18 @@ SUITES = {
         ],
         seeds=[0],
     ),
+    # The paper's other hard state tasks at equal wall-clock (25 minutes a run, two runs side by side), each agent
+    # with its yaml entry (benchmarks/RESULTS.md, "Sawyer and ant").
+    "hard_tasks": Suite(
+        tasks={
+            "sb3_contrastive/SawyerPush-v0": Task(2_000_000, 10_000, max_minutes=25),
+            "sb3_contrastive/SawyerBin-v0": Task(2_000_000, 10_000, max_minutes=25),
+            # 700-step episodes: 50 evaluation episodes are 35,000 env steps.
+            "sb3_contrastive/AntUMaze-v0": Task(2_000_000, 25_000, max_minutes=25),
+        },
+        agents=["contrastive_rl", "sac_her"],
+        seeds=[0, 1],
+    ),
 }
 
 

@@ -86,24 +86,33 @@ sb3_contrastive/PointSpiral11x11Image-v0: &point_maze_image
 sb3_contrastive/PointNineRoomsImage-v0:
   <<: *point_maze_image
 
-# The paper's ant umaze (700-step episodes, success within 0.5 m).
+# The paper's ant umaze (700-step episodes, success within 0.5 m), with FetchPush's CPU-box envs and
+# update-to-data ratio (4 envs, 32 updates per 64 env steps).
 sb3_contrastive/AntUMaze-v0:
   n_timesteps: !!float 1e6
   policy: 'MultiInputPolicy'
   monitor_kwargs: "dict(info_keywords=('is_success',))"
+  n_envs: 4
+  train_freq: 16
+  gradient_steps: 32
 
-# The paper's sawyer tasks on Meta-World v3 (150-step episodes, success within 5 cm).
+# The paper's sawyer tasks on Meta-World v3 (150-step episodes, success within 5 cm), CPU-box settings as above.
 sb3_contrastive/SawyerPush-v0: &sawyer
   n_timesteps: !!float 1e6
   policy: 'MultiInputPolicy'
   monitor_kwargs: "dict(info_keywords=('is_success',))"
+  n_envs: 4
+  train_freq: 16
+  gradient_steps: 32
 
 sb3_contrastive/SawyerBin-v0:
   <<: *sawyer
 
 # Image tasks (Table 2): train-collect interval 64 and a learned entropy coefficient (target 0, as above).
 sb3_contrastive/SawyerPushImage-v0: &sawyer_image
-  <<: *sawyer
+  n_timesteps: !!float 1e6
+  policy: 'MultiInputPolicy'
+  monitor_kwargs: "dict(info_keywords=('is_success',))"
   train_freq: 64
   gradient_steps: 64
   ent_coef: 'auto'

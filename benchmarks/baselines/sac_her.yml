@@ -30,7 +30,7 @@ sb3_contrastive/PointSpiral11x11-v0: &long
   learning_rate: !!float 3e-4
   policy_kwargs: "dict(net_arch=[256, 256])"
 
-FetchPush-v4:
+FetchPush-v4: &push
   <<: *long
   # The envs and update-to-data ratio of ContrastiveRL's entry: 4 envs, 32 updates per 64 env steps.
   n_envs: 4
@@ -39,8 +39,8 @@ FetchPush-v4:
 sb3_contrastive/PointNineRooms-v0:
   <<: *long
 sb3_contrastive/AntUMaze-v0:
-  <<: *long
+  <<: *push
 sb3_contrastive/SawyerPush-v0:
-  <<: *long
+  <<: *push
 sb3_contrastive/SawyerBin-v0:
-  <<: *long
+  <<: *push
