@@ -198,8 +198,8 @@ def test_save_load_mid_episode_keeps_episodes_intact(tmp_path):
     fill(buffer, [[10], [7]], 25)  # both envs stop mid-episode
     save_to_pkl(tmp_path / "buffer.pkl", buffer)
     loaded = load_from_pkl(tmp_path / "buffer.pkl")
-    for key in buffer.observations:
-        np.testing.assert_array_equal(loaded.observations[key], buffer.observations[key])
+    for key in SPACE.spaces:
+        np.testing.assert_array_equal(loaded.get_observations(key), buffer.get_observations(key))
     np.testing.assert_array_equal(loaded.episode_length, buffer.episode_length)
 
     loaded.truncate_last_trajectory()
@@ -218,8 +218,14 @@ def test_save_load_mid_episode_keeps_episodes_intact(tmp_path):
     env_ids = np.arange(2)
     for step in range(3):
         obs = tagged(env_ids, np.full(2, 99), np.full(2, step))
-        loaded.add(obs, tagged(env_ids, np.full(2, 99), np.full(2, step + 1)), np.zeros((2, 1)), np.zeros(2),
-                   np.full(2, step == 2), [{}, {}])
+        loaded.add(
+            obs,
+            tagged(env_ids, np.full(2, 99), np.full(2, step + 1)),
+            np.zeros((2, 1)),
+            np.zeros(2),
+            np.full(2, step == 2),
+            [{}, {}],
+        )
     batch = loaded.sample(20_000)
     start, goal = batch.observations["observation"].numpy(), batch.goals.numpy()
     np.testing.assert_array_equal(start[:, :2], goal[:, :2])
@@ -232,8 +238,14 @@ def test_continued_episode_after_load_without_truncation(tmp_path):
     loaded = load_from_pkl(tmp_path / "buffer.pkl")
     for step in range(5, 10):  # the env goes on with episode 1, steps 5..9
         obs = tagged(np.zeros(1), np.ones(1), np.full(1, step))
-        loaded.add(obs, tagged(np.zeros(1), np.ones(1), np.full(1, step + 1)), np.zeros((1, 1)), np.zeros(1),
-                   np.array([step == 9]), [{}])
+        loaded.add(
+            obs,
+            tagged(np.zeros(1), np.ones(1), np.full(1, step + 1)),
+            np.zeros((1, 1)),
+            np.zeros(1),
+            np.array([step == 9]),
+            [{}],
+        )
     assert loaded.n_transitions == 20
     start = loaded.sample(10_000).observations["observation"].numpy()
     assert set(np.unique(start[start[:, 1] == 1, 2]).astype(int)) == set(range(10))
@@ -249,9 +261,3 @@ def test_image_observations_stay_uint8():
         buffer.add(frame, frame, np.zeros((1, 1)), np.zeros(1), np.array([step == 2]), [{}])
     batch = buffer.sample(4)
     assert batch.goals.dtype.is_floating_point is False and batch.observations["observation"].dtype == batch.goals.dtype
-
-
-def test_stores_each_state_once():
-    buffer = EpisodicGoalBuffer(1_000, SPACE, ACTIONS, device="cpu")
-    per_row = sum(int(np.prod(s.shape)) * 4 for s in SPACE.spaces.values()) + 4 + 4 + 4
-    assert buffer.nbytes == 1_000 * per_row

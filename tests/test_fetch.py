@@ -18,7 +18,7 @@ def test_fetch_reach_end_to_end(tmp_path):
     env = make_vec_env("FetchReach-v4", n_envs=2)
     model = ContrastiveRL("MultiInputPolicy", env, **FAST).learn(400)
     buffer = model.replay_buffer
-    assert buffer.observations["observation"].shape[1:] == (2, 10) and buffer.observations["observation"].dtype == np.float64
+    assert buffer.observations["observation"].shape[1:] == (2, 10) and buffer.observations["observation"].dtype == np.float32
     # Two 50-step episodes per env: 51 rows each, the terminal state included.
     assert buffer.n_transitions == 400 and buffer.size() == 400 + 8
     model.save(tmp_path / "fetch")

@@ -72,8 +72,10 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path):
         end = int(before.column_pos[env_idx])
         # The finished episodes of the checkpoint are there, state for state.
         assert finished_episodes(after, env_idx)[: len(kept)] == kept
-        for key in before.observations:
-            np.testing.assert_array_equal(after.observations[key][:end, env_idx], before.observations[key][:end, env_idx])
+        for key in before.observation_space.spaces:
+            np.testing.assert_array_equal(
+                after.get_observations(key, slice(end), env_idx), before.get_observations(key, slice(end), env_idx)
+            )
         # The episode the kill interrupted ends at its last stored state; the next one starts on its own row.
         unfinished = int(before.current_states[env_idx])
         if unfinished >= 2:

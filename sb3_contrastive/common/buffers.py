@@ -8,7 +8,6 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import BaseBuffer
-from stable_baselines3.common.preprocessing import get_obs_shape
 from stable_baselines3.common.vec_env import VecNormalize
 
 
@@ -41,6 +40,16 @@ class EpisodicGoalBuffer(BaseBuffer):
     ``P(k) ∝ gamma^k`` for ``k = 1 .. T - t`` (strictly future, truncated at the episode's last state).
     Only finished episodes are sampled; an episode that the ring starts to overwrite is dropped whole.
 
+    Three savings leave what ``sample`` returns unchanged:
+
+    - floating-point keys are stored as ``float_dtype`` (float32: what the networks read), cast once at ``add``;
+    - an achieved goal equal to another key (image tasks: the observation) is read from that key, not stored;
+    - the desired goal is stored once per run of equal values (once per episode, unless a wrapper moves it),
+      in a pool of goals that each row points into.
+
+    The last two are checked at every step: an achieved goal that stops equalling its source from then on is
+    stored on its own (with a warning), and a desired goal that changes starts a new run.
+
     :param buffer_size: Max number of stored states (rows), over all envs
     :param observation_space: Dict observation space of the env
     :param action_space: Action space (actions are stored as given, i.e. scaled to [-1, 1] by SB3)
@@ -51,6 +60,13 @@ class EpisodicGoalBuffer(BaseBuffer):
     :param desired_goal_key: Observation key whose ``VecNormalize`` statistics normalise the sampled goals
     :param observation_keys: Observation keys returned by ``sample`` (default: all keys)
     :param optimize_memory_usage: Unused; accepted for SB3 API compatibility (states are never stored twice)
+    :param float_dtype: Storage dtype of floating-point keys (default float32, what the networks read; None:
+        the observation space's)
+    :param achieved_goal_source: Observation key that the achieved goal equals, read from it instead of being
+        stored; ``"auto"`` (default) finds one at the first stored step (same shape, dtype and values); None
+        stores the achieved goal
+    :param goal_per_episode: Whether the desired goal is stored once per run of equal values instead of at
+        every row
     """
 
     observation_space: spaces.Dict
@@ -67,6 +83,9 @@ class EpisodicGoalBuffer(BaseBuffer):
         desired_goal_key: str = "desired_goal",
         observation_keys: Sequence[str] | None = None,
         optimize_memory_usage: bool = False,
+        float_dtype: np.dtype | str | None = np.float32,
+        achieved_goal_source: str | None = "auto",
+        goal_per_episode: bool = True,
     ):
         if not isinstance(observation_space, spaces.Dict):
             raise TypeError(f"EpisodicGoalBuffer needs a Dict observation space, got {observation_space}.")
@@ -81,12 +100,35 @@ class EpisodicGoalBuffer(BaseBuffer):
         self.achieved_goal_key = achieved_goal_key
         self.desired_goal_key = desired_goal_key
         self.observation_keys = list(observation_keys or observation_space.spaces)
+        self.float_dtype = None if float_dtype is None else np.dtype(float_dtype)
+        self.goal_per_episode = goal_per_episode
+        self._find_source = achieved_goal_source == "auto"
+        self.achieved_goal_source = None if self._find_source else achieved_goal_source
+        dtypes = {key: self._stored_dtype(space) for key, space in observation_space.spaces.items()}
+        per_row = [key for key in observation_space.spaces if not (goal_per_episode and key == desired_goal_key)]
+        if self.achieved_goal_source is not None:
+            source = self.achieved_goal_source
+            if source not in per_row or source == achieved_goal_key:
+                raise KeyError(
+                    f"achieved_goal_source {source!r} must be another observation key stored at every row, one of "
+                    f"{[key for key in per_row if key != achieved_goal_key]}."
+                )
+            if (self.obs_shape[source], dtypes[source]) != (self.obs_shape[achieved_goal_key], dtypes[achieved_goal_key]):
+                raise ValueError(
+                    f"The achieved goal cannot be read from {source!r}: their shapes or dtypes differ "
+                    "(use achieved_goal_source=None to store it)."
+                )
+            per_row.remove(achieved_goal_key)
 
         shape = (self.buffer_size, self.n_envs)
-        self.observations = {
-            key: np.zeros((*shape, *get_obs_shape(space)), dtype=space.dtype)  # type: ignore[arg-type]
-            for key, space in observation_space.spaces.items()
-        }
+        self.observations = {key: np.zeros((*shape, *self.obs_shape[key]), dtype=dtypes[key]) for key in per_row}
+        # Desired goals: a pool of distinct values, the slot each row reads, and each env's current slot.
+        self.goal_pool = (
+            np.zeros((max(64, 2 * self.n_envs), *self.obs_shape[desired_goal_key]), dtype=dtypes[desired_goal_key])
+            if goal_per_episode
+            else None
+        )
+        self.goal_slot = np.zeros(shape, dtype=np.int32) if goal_per_episode else None
         self.actions = np.zeros((*shape, self.action_dim), dtype=np.float32)
         # Row of the first state of the episode that owns the row.
         self.episode_start = np.zeros(shape, dtype=np.int32)
@@ -102,6 +144,33 @@ class EpisodicGoalBuffer(BaseBuffer):
         # States written so far in each env's unfinished episode.
         self.current_states = np.zeros(self.n_envs, dtype=np.int64)
         self.n_transitions = 0
+        self.current_slot = np.full(self.n_envs, -1, dtype=np.int64)
+        self.free_slots = np.arange(0 if self.goal_pool is None else len(self.goal_pool))
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # Buffers pickled before the lean layout store every key at every row, in the env's dtype.
+        defaults = {"float_dtype": None, "goal_per_episode": False, "_find_source": False, "achieved_goal_source": None}
+        self.__dict__.update({**defaults, "goal_pool": None, "goal_slot": None, **state})
+
+    def _stored_dtype(self, space: spaces.Space) -> np.dtype:
+        dtype = np.dtype(space.dtype)
+        return self.float_dtype if self.float_dtype is not None and np.issubdtype(dtype, np.floating) else dtype
+
+    def get_observations(
+        self, key: str, rows: np.ndarray | slice = slice(None), env_indices: np.ndarray | slice = slice(None)
+    ) -> np.ndarray:
+        """
+        :param key: Observation key
+        :param rows: Rows to read (default: all)
+        :param env_indices: Env columns to read, paired with ``rows`` (default: all)
+        :return: The stored values of ``key`` there, however the buffer stores it
+        """
+        if key in self.observations:
+            return self.observations[key][rows, env_indices]
+        if key == self.achieved_goal_key and self.achieved_goal_source is not None:
+            return self.observations[self.achieved_goal_source][rows, env_indices]
+        assert self.goal_pool is not None and self.goal_slot is not None
+        return self.goal_pool[self.goal_slot[rows, env_indices]]
 
     def size(self) -> int:
         """
@@ -115,7 +184,7 @@ class EpisodicGoalBuffer(BaseBuffer):
         :return: Bytes held by the buffer's arrays
         """
         arrays = [*self.observations.values(), self.actions, self.episode_start, self.episode_length]
-        return sum(array.nbytes for array in arrays)
+        return sum(array.nbytes for array in [*arrays, self.goal_pool, self.goal_slot] if array is not None)
 
     def add(  # type: ignore[override]
         self,
@@ -153,13 +222,69 @@ class EpisodicGoalBuffer(BaseBuffer):
         for env_idx, row in zip(env_indices, rows, strict=True):
             if self.episode_length[row, env_idx] > 0:
                 self._drop_episode_from(int(row), int(env_idx))
-        for key, value in obs.items():
-            self.observations[key][rows, env_indices] = np.asarray(value).reshape(len(env_indices), *self.obs_shape[key])
+        self._share_achieved_goal(obs)
+        for key in self.observations:
+            self.observations[key][rows, env_indices] = np.asarray(obs[key]).reshape(len(env_indices), *self.obs_shape[key])
+        if self.goal_pool is not None and self.goal_slot is not None:
+            goals = np.asarray(obs[self.desired_goal_key], dtype=self.goal_pool.dtype)
+            slots = self.current_slot[env_indices]
+            new = np.flatnonzero((slots < 0) | ~_rows_equal(self.goal_pool[slots], goals))
+            if len(new) > 0:
+                slots[new] = self._new_slots(len(new))
+                self.goal_pool[slots[new]] = goals[new]
+            self.current_slot[env_indices] = slots
+            self.goal_slot[rows, env_indices] = slots
         self.actions[rows, env_indices] = 0.0 if action is None else action
         self.episode_start[rows, env_indices] = (rows - self.current_states[env_indices]) % self.buffer_size
         self.current_states[env_indices] += 1
         self.column_pos[env_indices] = (rows + 1) % self.buffer_size
         self.column_full[env_indices] |= rows + 1 == self.buffer_size
+
+    def _share_achieved_goal(self, obs: dict[str, np.ndarray]) -> None:
+        """Read the achieved goal from an equal key (found at the first step), or store it once they differ."""
+        key, source = self.achieved_goal_key, self.achieved_goal_source
+        if self._find_source:
+            self._find_source = False
+            shape, dtype = self.obs_shape[key], self.observations[key].dtype
+            source = next(
+                (
+                    other
+                    for other, array in self.observations.items()
+                    if other not in (key, self.desired_goal_key)
+                    and (self.obs_shape[other], array.dtype) == (shape, dtype)
+                    and np.array_equal(obs[other], obs[key])
+                ),
+                None,
+            )
+            if source is not None:
+                del self.observations[key]
+                self.achieved_goal_source = source
+        elif source is not None and not np.array_equal(obs[source], obs[key]):
+            warnings.warn(
+                f"The achieved goal no longer equals observation key {source!r}: it is stored on its own from now on, "
+                f"which takes memory (pass achieved_goal_source=None to the buffer to store it from the start).",
+                stacklevel=3,
+            )
+            self.observations[key] = self.observations[source].copy()
+            self.achieved_goal_source = None
+
+    def _new_slots(self, count: int) -> np.ndarray:
+        """:return: ``count`` free slots of the goal pool, reclaiming the slots no stored row reads (or growing it)"""
+        assert self.goal_pool is not None and self.goal_slot is not None
+        if len(self.free_slots) < count:
+            used_rows = np.arange(self.buffer_size)[:, None] < np.where(self.column_full, self.buffer_size, self.column_pos)
+            # Each env's current slot is read by the row it last wrote, so it is live too.
+            live = np.zeros(len(self.goal_pool), dtype=bool)
+            live[self.goal_slot[used_rows]] = True
+            self.free_slots = np.flatnonzero(~live)
+            # Grow by an eighth when a sixteenth or less is free: the pool stays within ~1.14x the goals it holds.
+            if len(self.free_slots) < max(count, len(self.goal_pool) // 16):
+                extra = max(count, len(self.goal_pool) // 8)
+                pool = self.goal_pool
+                self.goal_pool = np.concatenate([pool, np.zeros((extra, *pool.shape[1:]), dtype=pool.dtype)])
+                self.free_slots = np.concatenate([self.free_slots, np.arange(len(pool), len(self.goal_pool))])
+        slots, self.free_slots = self.free_slots[:count], self.free_slots[count:]
+        return slots
 
     def _rows_from(self, start: int, count: int) -> np.ndarray:
         return (start + np.arange(count)) % self.buffer_size
@@ -207,8 +332,22 @@ class EpisodicGoalBuffer(BaseBuffer):
         for row in rows[self.episode_length[rows, env_idx] > 0]:
             if self.episode_length[row, env_idx] > 0:
                 self._drop_episode_from(int(row), env_idx)
+        self._share_achieved_goal(observations)
         for key in self.observations:
             self.observations[key][rows, env_idx] = observations[key].reshape(n_states, *self.obs_shape[key])
+        if self.goal_pool is not None and self.goal_slot is not None:
+            goals = np.asarray(observations[self.desired_goal_key], dtype=self.goal_pool.dtype)
+            # A run of equal goals starts where the goal changes (and at the first state, unless it goes on
+            # with the env's current goal).
+            starts = np.ones(n_states, dtype=bool)
+            starts[1:] = ~_rows_equal(goals[1:], goals[:-1])
+            current = int(self.current_slot[env_idx])
+            starts[0] = current < 0 or not _rows_equal(self.goal_pool[[current]], goals[:1])[0]
+            slots = self._new_slots(int(starts.sum()))
+            self.goal_pool[slots] = goals[starts]
+            # Each state's run: 0 is the env's current goal, i the i-th new run.
+            self.goal_slot[rows, env_idx] = np.concatenate([[current], slots])[np.cumsum(starts)]
+            self.current_slot[env_idx] = self.goal_slot[rows[-1], env_idx]
         self.actions[rows[:-1], env_idx] = np.asarray(actions, dtype=np.float32).reshape(n_states - 1, self.action_dim)
         self.actions[rows[-1], env_idx] = 0.0
         self.episode_start[rows, env_idx] = rows[0]
@@ -285,7 +424,7 @@ class EpisodicGoalBuffer(BaseBuffer):
         """
         rows, env_indices = self._sample_transitions(batch_size)
         goal_rows = (rows + self.sample_future_offsets(rows, env_indices, next_state_fraction)) % self.buffer_size
-        goals = self.observations[self.achieved_goal_key][goal_rows, env_indices]
+        goals = self.get_observations(self.achieved_goal_key, goal_rows, env_indices)
         if env is not None and env.norm_obs:
             goals = _normalize(env, self.desired_goal_key, goals)
         return GoalReplayBufferSamples(
@@ -298,7 +437,7 @@ class EpisodicGoalBuffer(BaseBuffer):
         )
 
     def _observations_at(self, rows: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None) -> dict[str, th.Tensor]:
-        observations = {key: self.observations[key][rows, env_indices] for key in self.observation_keys}
+        observations = {key: self.get_observations(key, rows, env_indices) for key in self.observation_keys}
         if env is not None and env.norm_obs:
             observations = {key: _normalize(env, key, value) for key, value in observations.items()}
         return {key: self._to_torch(value) for key, value in observations.items()}
@@ -309,6 +448,11 @@ class EpisodicGoalBuffer(BaseBuffer):
     def _to_torch(self, array: np.ndarray) -> th.Tensor:
         dtype = th.float32 if np.issubdtype(array.dtype, np.floating) else None
         return th.as_tensor(array, dtype=dtype, device=self.device)
+
+
+def _rows_equal(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:return: for each index of the first axis, whether ``a`` and ``b`` are equal there"""
+    return np.all((a == b).reshape(len(a), -1), axis=1)
 
 
 def _normalize(env: VecNormalize, key: str, value: np.ndarray) -> np.ndarray:
