@@ -20,6 +20,7 @@ from sb3_contrastive.common.buffers import EpisodicGoalBuffer, GoalReplayBufferS
 from sb3_contrastive.common.callbacks import GradientStepProgressBar
 from sb3_contrastive.common.datasets import DatasetSource, check_episode, load_episodes
 from sb3_contrastive.common.losses import INFONCE_DIRECTIONS, c_learning_loss, c_learning_weights, infonce_loss, nce_loss
+from sb3_contrastive.common.random_state import get_random_state, set_random_state
 from sb3_contrastive.common.spaces import check_goal_env_spaces
 from sb3_contrastive.crl.policies import ContrastivePolicy, MultiInputPolicy
 
@@ -182,6 +183,9 @@ class ContrastiveRL(OffPolicyAlgorithm):
         self.relabel_epsilon = relabel_epsilon
         self.log_ent_coef: th.Tensor | None = None
         self.ent_coef_optimizer: th.optim.Adam | None = None
+        # The random generators' states when the model was saved; loading restores them, so that training
+        # goes on as if it had not stopped.
+        self.random_state: dict[str, Any] | None = None
         if _init_setup_model:
             self._setup_model()
 
@@ -226,6 +230,8 @@ class ContrastiveRL(OffPolicyAlgorithm):
             self.ent_coef_optimizer = th.optim.Adam([self.log_ent_coef], lr=self.lr_schedule(1))
         else:
             self.ent_coef_tensor = th.tensor(float(self.ent_coef), device=self.device)
+        if self.random_state is not None:  # a loaded model: its generators go on from where they were saved
+            set_random_state(self.random_state, self.action_space)
 
     def _setup_replay_buffer(self) -> None:
         if self.replay_buffer is not None:
@@ -561,6 +567,23 @@ class ContrastiveRL(OffPolicyAlgorithm):
         callback.on_training_end()
         return self
 
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: list[str] | None = None,
+        include: list[str] | None = None,
+    ) -> None:
+        """
+        SB3's ``save``, with the states of the random generators (``load`` restores them: with the replay buffer
+        saved too and the same env going on, training after loading is the same as without the stop).
+
+        :param path: Path to the file where the model is saved
+        :param exclude: Parameters not to save, beyond the default ones
+        :param include: Parameters to save that would be excluded by default
+        """
+        self.random_state = get_random_state(self.action_space)
+        super().save(path, exclude, include)
+
     def load_replay_buffer(
         self,
         path: str | pathlib.Path | io.BufferedIOBase,
@@ -577,10 +600,41 @@ class ContrastiveRL(OffPolicyAlgorithm):
         buffer = load_from_pkl(path, self.verbose)
         if not isinstance(buffer, EpisodicGoalBuffer):
             raise TypeError(f"{path} holds a {type(buffer).__name__}, not an EpisodicGoalBuffer saved by ContrastiveRL.")
+        self._check_buffer_fits(buffer, path)
         if truncate_last_traj:
             buffer.truncate_last_trajectory()
         buffer.device = self.device
         self.replay_buffer = buffer
+
+    def _check_buffer_fits(self, buffer: EpisodicGoalBuffer, path: Any) -> None:
+        """Refuse a buffer that this model cannot train on, saying what differs."""
+        shapes = {key: space.shape for key, space in self.observation_space.spaces.items()}  # type: ignore[attr-defined]
+        buffer_shapes = {key: space.shape for key, space in buffer.observation_space.spaces.items()}
+        required_keys = {*self.policy.state_keys, self.policy.goal_key}
+        problems = [
+            (buffer.gamma != self.gamma, f"samples goals with gamma={buffer.gamma}, the model has gamma={self.gamma}"),
+            (
+                (buffer.achieved_goal_key, buffer.desired_goal_key) != (self.policy.achieved_goal_key, self.policy.goal_key),
+                f"has goal keys ({buffer.achieved_goal_key!r}, {buffer.desired_goal_key!r}), the model "
+                f"({self.policy.achieved_goal_key!r}, {self.policy.goal_key!r})",
+            ),
+            (
+                not required_keys <= set(buffer.observation_keys),
+                f"returns the keys {buffer.observation_keys}, the model reads {sorted(required_keys)}",
+            ),
+            (
+                buffer_shapes != shapes or buffer.action_dim != int(np.prod(self.action_space.shape)),  # type: ignore[arg-type]
+                f"holds observations {buffer_shapes} and {buffer.action_dim}-d actions, the model's are {shapes} and "
+                f"{self.action_space.shape}",
+            ),
+            (
+                self.env is not None and buffer.n_envs != self.env.num_envs,
+                f"holds the episodes of {buffer.n_envs} envs, the model's env has {self.env.num_envs if self.env else 0}",
+            ),
+        ]
+        for differs, what in problems:
+            if differs:
+                raise ValueError(f"The replay buffer in {path} {what}: load a buffer saved by this configuration.")
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "actor", "critic", "critic_target"]
