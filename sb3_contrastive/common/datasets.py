@@ -180,6 +180,12 @@ def check_episode(episode: Episode, observation_space: spaces.Dict, action_space
         raise ValueError(
             f"The dataset's actions have shape {episode.actions.shape[1:]}, but the action space is {action_space.shape}."
         )
+    for key in observation_space.spaces:
+        value = np.asarray(episode.observations[key])
+        if np.issubdtype(value.dtype, np.floating) and not np.isfinite(value).all():
+            raise ValueError(f"The dataset's observation key {key!r} holds NaN or inf: remove or repair those episodes.")
+    if not np.isfinite(episode.actions).all():
+        raise ValueError("The dataset holds NaN or inf actions: remove or repair those episodes.")
     if not (np.all(episode.actions >= action_space.low - 1e-6) and np.all(episode.actions <= action_space.high + 1e-6)):
         raise ValueError(
             f"The dataset holds actions outside the action space [{action_space.low}, {action_space.high}]: "
