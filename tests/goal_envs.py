@@ -11,12 +11,18 @@ class RingEnv(gym.Env):
     """
     A tabular chain of ``n_states`` states on a ring, observed as one-hot vectors. An action ``a > 0``
     moves one state clockwise with probability ``move_prob`` (else stays), ``a <= 0`` counter-clockwise.
-    Start state and goal are uniform. The transition matrices are exposed for exact occupancy computations.
+    Start state and goal are uniform, unless ``start_probs`` is given. The transition matrices are exposed
+    for exact occupancy computations.
+
+    :param move_prob: Probability of moving, one for all states or one per state (a chain whose stationary
+        distribution is not uniform)
+    :param start_probs: Distribution of the start state (default: uniform)
     """
 
-    def __init__(self, n_states: int = 5, move_prob: float = 0.7):
+    def __init__(self, n_states: int = 5, move_prob: float | list[float] = 0.7, start_probs: np.ndarray | None = None):
         self.n_states = n_states
-        self.move_prob = move_prob
+        self.move_prob = np.broadcast_to(np.asarray(move_prob, dtype=float), (n_states,))
+        self.start_probs = start_probs
         one_hot = spaces.Box(0.0, 1.0, shape=(n_states,), dtype=np.float32)
         self.observation_space = spaces.Dict({"observation": one_hot, "achieved_goal": one_hot, "desired_goal": one_hot})
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
@@ -25,7 +31,14 @@ class RingEnv(gym.Env):
     def transition_matrix(self, direction: int) -> np.ndarray:
         """:return: ``P[s, s']`` for the actions of sign ``direction``"""
         eye = np.eye(self.n_states)
-        return (1 - self.move_prob) * eye + self.move_prob * np.roll(eye, direction, axis=1)
+        return (1 - self.move_prob)[:, None] * eye + self.move_prob[:, None] * np.roll(eye, direction, axis=1)
+
+    def stationary_distribution(self) -> np.ndarray:
+        """:return: the state distribution that the uniform random policy leaves unchanged"""
+        chain = (self.transition_matrix(+1) + self.transition_matrix(-1)) / 2
+        values, vectors = np.linalg.eig(chain.T)
+        stationary = np.real(vectors[:, np.argmin(np.abs(values - 1))])
+        return stationary / stationary.sum()
 
     def _obs(self) -> dict[str, np.ndarray]:
         eye = np.eye(self.n_states, dtype=np.float32)
@@ -36,11 +49,15 @@ class RingEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self._state, self._goal = self.np_random.integers(self.n_states, size=2)
+        if self.start_probs is None:
+            self._state, self._goal = self.np_random.integers(self.n_states, size=2)
+        else:
+            self._state = int(self.np_random.choice(self.n_states, p=self.start_probs))
+            self._goal = int(self.np_random.integers(self.n_states))
         return self._obs(), {"is_success": self._state == self._goal}
 
     def step(self, action: np.ndarray):
-        if self.np_random.random() < self.move_prob:
+        if self.np_random.random() < self.move_prob[self._state]:
             self._state = (self._state + (1 if action[0] > 0 else -1)) % self.n_states
         obs = self._obs()
         return (

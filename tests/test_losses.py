@@ -69,21 +69,26 @@ def test_c_learning_losses_by_hand():
 
 
 def test_c_learning_optimum_is_the_bellman_ratio():
-    """For one cell, the minimiser of the TD loss has odds ((1 - gamma) p_next + gamma w p_g) / p_g."""
-    gamma, p_next, p_g, w = 0.8, 0.3, 0.1, 2.0
-    f_pos = th.zeros(1, requires_grad=True)
-    optimizer = th.optim.Adam([f_pos], lr=0.05)
+    """
+    For one cell, the minimiser of the library's TD loss has odds ((1 - gamma) p_next + gamma w p_g) / p_g: the
+    cell's logit is the positive of 3 rows in 10 (p_next) and the random goal of 1 in 10 (p_g); the other
+    slots hold constants, which pass no gradient to it.
+    """
+    gamma, w = 0.8, 2.0
+    n_pos, n_neg, n_rows = 3, 1, 10
+    f = th.zeros(1, requires_grad=True)
+    other = th.zeros(1)
+    optimizer = th.optim.Adam([f], lr=0.05)
     for _ in range(3000):
-        # The same logit is a positive with probability p_next and a random goal with probability p_g.
-        loss = p_next * (1 - gamma) * th.nn.functional.softplus(-f_pos) + p_g * (
-            gamma * w * th.nn.functional.softplus(-f_pos) + th.nn.functional.softplus(f_pos)
-        )
+        logits_pos = th.cat([f.expand(n_pos), other.expand(n_rows - n_pos)])[None]
+        logits_neg = th.cat([other.expand(n_rows - n_neg), f.expand(n_neg)])[None]
+        weights = th.full((n_rows,), w)
+        loss = c_learning_loss(logits_pos, logits_neg, weights, gamma, add_mc=False)
         optimizer.zero_grad()
-        loss.sum().backward()
+        loss.backward()
         optimizer.step()
+    p_next, p_g = n_pos / n_rows, n_neg / n_rows
     expected = math.log(((1 - gamma) * p_next + gamma * w * p_g) / p_g)
-    assert math.isclose(f_pos.item(), expected, abs_tol=1e-3)
-    # And it is what c_learning_loss computes for that cell.
-    cell = c_learning_loss(f_pos.detach().view(1, 1), f_pos.detach().view(1, 1), th.tensor([w]), gamma, add_mc=False)
-    by_hand = (1 - gamma) * softplus(-f_pos.item()) + gamma * w * softplus(-f_pos.item()) + softplus(f_pos.item())
-    assert math.isclose(cell.item(), by_hand, rel_tol=1e-6)
+    assert math.isclose(f.item(), expected, abs_tol=1e-3)
+    # Without the TD term the optimum would lie far from there: the tolerance tells the two apart.
+    assert abs(expected - math.log((1 - gamma) * p_next / p_g)) > 1.0

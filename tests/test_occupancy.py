@@ -15,16 +15,18 @@ GAMMA, BATCH = 0.5, 256
 MEAN_TOL, MAX_TOL = 0.15, 0.5
 
 
-def true_log_ratio(env: RingEnv) -> np.ndarray:
+def true_log_ratio(env: RingEnv, goal_marginal: np.ndarray | None = None) -> np.ndarray:
     """
     ``log p(s_t+ = g | s, a) / p(g)`` for the uniform random policy, indexed ``[direction, s, g]``
     with the strictly-future occupancy ``(1 - gamma) sum_k gamma^(k-1) p(s_{t+k} = g | s, a)``.
+
+    :param goal_marginal: ``p(g)``; the default, uniform, is that of a uniform start on a doubly stochastic chain
     """
     plus, minus = env.transition_matrix(+1), env.transition_matrix(-1)
     future = (1 - GAMMA) * np.linalg.inv(np.eye(env.n_states) - GAMMA * (plus + minus) / 2)
     occupancy = np.stack([plus @ future, minus @ future])
-    # Uniform start and a doubly stochastic chain: every state's marginal, hence p(g), is uniform.
-    return np.log(occupancy * env.n_states)
+    marginal = np.full(env.n_states, 1 / env.n_states) if goal_marginal is None else goal_marginal
+    return np.log(occupancy / marginal)
 
 
 def learned_logits(model: ContrastiveRL, n_states: int) -> np.ndarray:
@@ -38,8 +40,10 @@ def learned_logits(model: ContrastiveRL, n_states: int) -> np.ndarray:
     return out
 
 
-def train_critic(loss: str, **kwargs) -> tuple[ContrastiveRL, RingEnv]:
-    env = RingEnv()
+def train_critic(
+    loss: str, env: RingEnv | None = None, n_transitions: int = 20_000, **kwargs
+) -> tuple[ContrastiveRL, RingEnv]:
+    env = RingEnv() if env is None else env
     model = ContrastiveRL(
         "MultiInputPolicy",
         TimeLimit(env, max_episode_steps=100),
@@ -53,7 +57,7 @@ def train_critic(loss: str, **kwargs) -> tuple[ContrastiveRL, RingEnv]:
         device="cpu",
         **kwargs,
     )
-    model.learn(20_000)
+    model.learn(n_transitions)
     model.train(gradient_steps=2_000, batch_size=BATCH)
     model.lr_schedule = ConstantSchedule(1e-4)  # anneal, so that the critic settles at the optimum
     model.train(gradient_steps=1_500, batch_size=BATCH)
@@ -97,12 +101,33 @@ def test_td_critics_recover_occupancy_ratio(loss):
     assert error.mean() < MEAN_TOL and error.max() < MAX_TOL, np.round(error, 2)
 
 
+def test_nce_critic_divides_by_a_non_uniform_goal_marginal():
+    """
+    A chain whose states are not equally likely (each moves with its own probability; starts drawn from the
+    stationary distribution, so every state's marginal is that distribution): the negatives, other rows'
+    goals, follow p(g), and the critic's ratio divides by it.
+    """
+    env = RingEnv(move_prob=[0.8, 0.4, 0.6, 0.3, 0.7])
+    marginal = env.stationary_distribution()
+    env.start_probs = marginal
+    assert marginal.max() / marginal.min() > 2
+    # Twice the transitions; the rarest cells are still rarer than on the uniform chain (~60 positives, occupancy
+    # 0.02), so the worst cell gets a wider bound than MAX_TOL; the mean keeps MEAN_TOL.
+    model, env = train_critic("nce", env, n_transitions=40_000)
+    logits = learned_logits(model, env.n_states) + np.log(BATCH - 1)
+    error = np.abs(logits - true_log_ratio(env, marginal))
+    assert error.mean() < MEAN_TOL and error.max() < 0.75, np.round(error, 2)
+    # Dividing by a uniform p(g) instead is rejected by the same bounds.
+    assert np.abs(logits - true_log_ratio(env)).mean() > MEAN_TOL
+
+
 def test_tolerance_tells_the_ratio_from_other_occupancies():
     """The bounds above reject an untrained critic and the occupancy of a wrong goal law."""
     env = RingEnv()
     model = ContrastiveRL("MultiInputPolicy", TimeLimit(env, 100), policy_kwargs=dict(net_arch=[64, 64], repr_dim=16), seed=0)
-    untrained = np.abs(learned_logits(model, env.n_states) + np.log(BATCH - 1) - true_log_ratio(env))
-    assert untrained.mean() > MEAN_TOL
+    # Whatever constant it is off by: the untrained logits' shape is not the ratio's.
+    untrained = learned_logits(model, env.n_states) - true_log_ratio(env)
+    assert np.abs(untrained - untrained.mean()).mean() > MEAN_TOL
     # Counting the current state as its own future (k >= 0) is the classic off-by-one.
     plus, minus = env.transition_matrix(+1), env.transition_matrix(-1)
     resolvent = np.linalg.inv(np.eye(env.n_states) - GAMMA * (plus + minus) / 2)
