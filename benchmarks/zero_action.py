@@ -18,7 +18,10 @@ import gymnasium_robotics
 import numpy as np
 from stable_baselines3.common.env_util import make_vec_env
 
+import sb3_contrastive
+
 gym.register_envs(gymnasium_robotics)
+gym.register_envs(sb3_contrastive)  # the package's own ids too
 
 
 def zero_action_success(env_id: str, evaluations: int, eval_episodes: int, seed: int = 0) -> list[float]:

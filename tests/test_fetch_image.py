@@ -205,7 +205,7 @@ def test_contrastive_rl_runs_on_fetch_images(task):
     env = gym.make(IDS[task])
     model = ContrastiveRL("MultiInputPolicy", env, **TINY)
     model.learn(200)
-    assert model._n_updates > 0 and model.replay_buffer.observations["desired_goal"].dtype == np.uint8
+    assert model._n_updates > 0 and model.replay_buffer.get_observations("desired_goal").dtype == np.uint8
     assert type(model.critic.psi_extractor.extractors["desired_goal"]).__name__ == "NatureCNN"
     env.close()
 
