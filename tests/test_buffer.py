@@ -122,8 +122,17 @@ def test_add_episode_stores_whole_episodes():
     np.testing.assert_array_equal(goals[:, :2], obs[:, :2])
     assert (goals[:, 2] > obs[:, 2]).all() and np.all(batch.actions.numpy() == 0.25)
     kept = {int(e) for e in np.unique(obs[:, 1])}
-    assert kept and min(kept) > 0 and max(kept) == 11
-    assert buffer.n_transitions == sum(3 + e % 4 for e in kept)
+    # Each column (episodes of one parity) keeps, of its 20 rows, the newest episodes that fit whole.
+    expected = set()
+    for column in (0, 1):
+        rows = 0
+        for episode in reversed(range(column, 12, 2)):
+            rows += 3 + episode % 4 + 1
+            if rows > 20:
+                break
+            expected.add(episode)
+    assert kept == expected == {4, 6, 7, 8, 9, 10, 11}
+    assert buffer.n_transitions == sum(3 + e % 4 for e in expected)
 
 
 def test_start_states_are_uniform_over_transitions():

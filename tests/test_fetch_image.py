@@ -5,11 +5,15 @@ import gymnasium_robotics
 import mujoco
 import numpy as np
 import pytest
+import torch as th
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_contrastive.common.robustness as robustness
 from sb3_contrastive import ContrastiveRL
+from sb3_contrastive.common.evaluation import evaluate_success
 from sb3_contrastive.common.robustness import evaluate_perturbations
 from sb3_contrastive.envs.fetch_image import AWAY, PERTURBATIONS, FetchImageEnv
 from tests.goal_envs import TINY_KWARGS, random_policy_success
@@ -210,6 +214,30 @@ def test_contrastive_rl_runs_on_fetch_images(task):
     env.close()
 
 
+def test_perturbation_figures_aggregate_the_seeded_repeats():
+    """Each variant's mean and std are over repeats whose env is seeded seed + repeat (stochastic actions, seeded)."""
+    model = ContrastiveRL("MultiInputPolicy", gym.make(IDS["reach"]), **TINY)
+    th.manual_seed(0)
+    original = {"original": {}}
+    results = evaluate_perturbations(model, IDS["reach"], original, n_eval_episodes=4, n_repeats=3, deterministic=False)
+    th.manual_seed(0)
+    any_step, final = [], []
+    for repeat in range(3):
+        env = DummyVecEnv([lambda: Monitor(gym.make(IDS["reach"]))])
+        env.seed(repeat)
+        success = evaluate_success(model, env, n_eval_episodes=4, deterministic=False)
+        any_step.append(success["success_any"])
+        final.append(success["success_final"])
+    assert np.std(any_step) > 0, "the repeats differ: a wrong mean or std would show"
+    expected = {
+        "success_any_mean": np.mean(any_step),
+        "success_any_std": np.std(any_step),
+        "success_final_mean": np.mean(final),
+        "success_final_std": np.std(final),
+    }
+    assert results["original"] == pytest.approx(expected)
+
+
 def test_evaluate_perturbations(monkeypatch):
     made, real_make = [], gym.make
 
@@ -225,7 +253,6 @@ def test_evaluate_perturbations(monkeypatch):
     assert set(results) == set(variants)
     for result in results.values():
         assert set(result) == {"success_any_mean", "success_any_std", "success_final_mean", "success_final_std"}
-        assert all(0.0 <= value <= 1.0 for value in result.values())
     assert made[0].unwrapped.object_rgba is None
     np.testing.assert_array_equal(made[1].unwrapped.object_rgba, [1.0, 0.0, 0.0, 1.0])
     assert made[1].unwrapped.model.mat_rgba[made[1].unwrapped.model.geom("object0").matid[0]][1] == 0.0

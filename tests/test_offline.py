@@ -57,8 +57,12 @@ def test_dataset_actions_are_scaled_like_sb3_stores_them(episodes):
     doubled = [Episode(e.observations, 2.0 * e.actions) for e in episodes]
     model = ContrastiveRL("MultiInputPolicy", env, **FAST)
     model.load_dataset(doubled)
-    stored = model.replay_buffer.sample(500).actions.numpy()
-    assert np.abs(stored).max() <= 1.0 and np.abs(stored).max() > 0.9
+    batch = model.replay_buffer.sample(500)
+    # Each stored action is the dataset's action at that state, scaled from the env's [-2, 2] to [-1, 1].
+    taken = {tuple(o): a for e in doubled for o, a in zip(e.observations["observation"][:-1], e.actions, strict=True)}
+    expected = np.stack([taken[tuple(o)] / 2.0 for o in batch.observations["observation"].numpy()])
+    np.testing.assert_allclose(batch.actions.numpy(), expected, atol=1e-6)  # float32 rounding of the scaling
+    assert np.abs(expected).max() > 0.9
 
 
 @pytest.mark.parametrize(

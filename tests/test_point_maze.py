@@ -4,6 +4,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import shortest_path
 from stable_baselines3.common.env_checker import check_env
 
 from sb3_contrastive import ContrastiveRL
@@ -35,8 +37,17 @@ def test_same_seed_same_episode(env_id):
 @pytest.mark.parametrize("maze", list(MAZES))
 def test_every_free_cell_reaches_every_other(maze):
     env = PointMazeEnv(maze)
+    # scipy's shortest paths on the 4-connected graph of free cells, against the env's own search.
+    index = {tuple(cell): i for i, cell in enumerate(env.free_cells)}
+    edges = [
+        (i, index[(r + dr, c + dc)]) for (r, c), i in index.items() for dr, dc in ((1, 0), (0, 1)) if (r + dr, c + dc) in index
+    ]
+    rows, cols = np.array(edges).T
+    graph = csr_matrix((np.ones(len(edges)), (rows, cols)), shape=(len(index), len(index)))
+    distances = shortest_path(graph, directed=False, unweighted=True, indices=0)
+    assert np.isfinite(distances).all(), "every free cell is reachable from the first"
     first = env.free_cells[0] + 0.5
-    assert all(env.shortest_path_length(first, cell + 0.5) >= 0 for cell in env.free_cells)
+    assert [env.shortest_path_length(first, cell + 0.5) for cell in env.free_cells] == distances.astype(int).tolist()
 
 
 def test_walls_block_and_the_point_slides_along_them():

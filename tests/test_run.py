@@ -104,14 +104,69 @@ def test_deterministic_action_is_tanh_of_mean():
     assert len(stochastic) == 5
 
 
-@pytest.mark.parametrize("kwargs", [dict(loss="cpc"), dict(loss="cpc_symmetric", logsumexp_coef=0.1), dict(ent_coef="auto"), dict(ent_coef=0.1, random_goal_fraction=0.5),
-                                    dict(loss="c_learning", policy_kwargs=dict(n_critics=1)), dict(bc_coef=0.5, random_goal_fraction=0.0),
-                                    dict(policy_kwargs=dict(net_arch=dict(pi=[16], qf=[32, 32]), n_critics=2, repr_dim=4))])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(loss="cpc"),
+        dict(loss="cpc_symmetric", logsumexp_coef=0.1),
+        dict(loss="c_learning", policy_kwargs=dict(n_critics=1)),
+    ],
+)
 def test_options_train(kwargs):
     model = ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, **kwargs}).learn(300)
-    assert model._n_updates > 0
-    if kwargs.get("ent_coef") == "auto":
-        assert model.log_ent_coef is not None and model.log_ent_coef.item() != 0.0
+    assert model._n_updates > 0 and np.isfinite(model.logger.name_to_value["train/critic_loss"])
+
+
+def test_learned_entropy_coefficient_moves():
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **FAST, ent_coef="auto").learn(300)
+    assert model.log_ent_coef is not None and model.log_ent_coef.item() != 0.0
+
+
+def actor_after_one_update(bc_coef: float, scramble_critic: bool) -> list[th.Tensor]:
+    """The actor after one gradient step from the same start, with or without a randomised critic."""
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, "learning_starts": 1_000}, bc_coef=bc_coef, seed=0)
+    model.learn(200)  # collection only
+    if scramble_critic:
+        with th.no_grad():
+            for parameter in model.critic.parameters():
+                parameter.normal_()
+    np.random.seed(0)
+    th.manual_seed(0)
+    model.train(gradient_steps=1, batch_size=32)
+    return [parameter.detach().clone() for parameter in model.actor.parameters()]
+
+
+def test_bc_coef_one_is_pure_behaviour_cloning():
+    """With bc_coef = 1 the actor's update ignores the critic; below 1 it follows it."""
+    for bc_coef, ignores_critic in [(1.0, True), (0.5, False)]:
+        same = actor_after_one_update(bc_coef, False), actor_after_one_update(bc_coef, True)
+        assert all(th.equal(a, b) for a, b in zip(*same, strict=True)) == ignores_critic, bc_coef
+
+
+@pytest.mark.parametrize("fraction", [0.0, 0.5, 1.0])
+def test_random_goal_fraction_sets_the_share_of_random_actor_goals(fraction):
+    model = ContrastiveRL(
+        "MultiInputPolicy", make_point_env(), **FAST, random_goal_fraction=fraction, double_actor_batch=False, seed=0
+    )
+    n, dim = 4_000, model.policy.repr_dim
+    states = {"observation": th.zeros(n, 2)}
+    own, random = (th.zeros(n, 2), th.zeros(1, n, dim)), (th.ones(n, 2), th.ones(1, n, dim))
+    _, _, goals, psi, weights = model._actor_batch(states, th.zeros(n, 8), own[0], own[1], random[0], random[1])
+    share = (goals[:, 0] == 1).float().mean().item()
+    assert abs(share - fraction) < 0.03 and th.equal(psi[0, :, 0], goals[:, 0]) and th.equal(weights, th.ones(n))
+
+
+def test_dict_net_arch_and_one_critic_shape_the_networks():
+    policy_kwargs = dict(net_arch=dict(pi=[16], qf=[32, 32]), n_critics=1, repr_dim=4)
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, "policy_kwargs": policy_kwargs}).learn(300)
+    widths = lambda module: [layer.out_features for layer in module.modules() if isinstance(layer, th.nn.Linear)]  # noqa: E731
+    assert widths(model.actor.latent_pi) == [16]
+    assert len(model.critic.phi_heads) == len(model.critic.psi_heads) == 1
+    assert widths(model.critic.phi_heads[0]) == widths(model.critic.psi_heads[0]) == [32, 32, 4]
+    batch = model.replay_buffer.sample(8)
+    states = model.policy.state(batch.observations)
+    logits = model.critic.logits(model.critic.phi(states, batch.actions), model.critic.psi({"desired_goal": batch.goals}))
+    assert logits.shape == (1, 8, 8) and model._n_updates > 0
 
 
 def test_td_objectives_keep_a_polyak_target_critic():
