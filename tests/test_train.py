@@ -94,20 +94,15 @@ def filled_model() -> ContrastiveRL:
     return model
 
 
-def test_the_actor_step_moves_no_critic_parameter(filled_model):
+@pytest.mark.parametrize("kept", ["actor", "critic"])
+def test_each_optimiser_moves_only_its_own_network(filled_model, kept):
+    """With the other optimiser's step removed, one update moves the kept network and leaves the other as it was."""
     model = filled_model
-    critic, actor = parameters(model.critic), parameters(model.actor)
-    model.critic.optimizer.step = lambda *args, **kwargs: None
+    moved, still = (model.actor, model.critic) if kept == "actor" else (model.critic, model.actor)
+    before_moved, before_still = parameters(moved), parameters(still)
+    still.optimizer.step = lambda *args, **kwargs: None
     model.train(gradient_steps=1, batch_size=32)
-    assert unchanged(critic, model.critic) and not unchanged(actor, model.actor)
-
-
-def test_the_critic_step_moves_no_actor_parameter(filled_model):
-    model = filled_model
-    critic, actor = parameters(model.critic), parameters(model.actor)
-    model.actor.optimizer.step = lambda *args, **kwargs: None
-    model.train(gradient_steps=1, batch_size=32)
-    assert unchanged(actor, model.actor) and not unchanged(critic, model.critic)
+    assert unchanged(before_still, still) and not unchanged(before_moved, moved)
 
 
 def test_the_actor_loss_sends_no_gradient_into_the_critic(filled_model, monkeypatch):
