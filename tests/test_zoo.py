@@ -99,10 +99,13 @@ def test_every_offline_entry_trains_and_enjoy_evaluates_it(tmp_path, env_id):
     gym.register_envs(gymnasium_robotics)
     save_episodes_npz(tmp_path / "data.npz", collect_episodes(gym.make(env_id, max_episode_steps=15), 3, seed=0))
     zoo("train_offline", "--env", env_id, "-conf", str(OFFLINE_CONF), "--dataset", "data.npz", "-n", "20", "-f", "logs",
-        "--eval-freq", "10", "--eval-episodes", "1", "-params", "batch_size:32", "policy_kwargs:dict(net_arch=[32], repr_dim=16, n_critics=2)",
-        cwd=tmp_path)
+        "--eval-freq", "10", "--eval-episodes", "1", "-params", "batch_size:32", "n_envs:2",
+        "policy_kwargs:dict(net_arch=[32], repr_dim=16, n_critics=2)", cwd=tmp_path)
     run = tmp_path / "logs" / "contrastive_rl" / f"{env_id.replace('/', '-')}_1"
     assert (run / f"{env_id.replace('/', '-')}.zip").exists() and (run / "evaluations.npz").exists()
+    from sb3_contrastive import ContrastiveRL
+
+    assert ContrastiveRL.load(run / f"{env_id.replace('/', '-')}.zip").n_envs == 2, "the entry's n_envs builds the env"
     assert yaml.safe_load((run / env_id.replace("/", "-") / "config.yml").read_text())["bc_coef"] == 0.05
     enjoyed = zoo("enjoy", "--algo", "contrastive_rl", "--env", env_id, "-f", "logs", "--exp-id", "1", "-n", "60",
                   "--no-render", "--deterministic", cwd=tmp_path)

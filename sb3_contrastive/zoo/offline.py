@@ -5,7 +5,7 @@ Offline training in rl-zoo's layout, for what rl_zoo3 itself has no command for:
         [--dataset D4RL/antmaze/umaze-v1 | --dataset episodes.npz] [-n 1000000] [-f logs] [--seed 0] [-params key:value ...]
 
 The yaml entry is rl-zoo style (``n_timesteps`` counts gradient steps; ``dataset`` names the default
-dataset). The run folder is ``<folder>/contrastive_rl/<env>_<id>/`` with ``<env>.zip``, ``evaluations.npz``,
+dataset; ``n_envs`` and ``vec_env_class`` build the env, whose buffer has a column per env). The run folder is ``<folder>/contrastive_rl/<env>_<id>/`` with ``<env>.zip``, ``evaluations.npz``,
 ``best_model.zip`` and ``<env>/config.yml``, so rl_zoo3's ``enjoy`` evaluates it like any other run.
 """
 
@@ -19,13 +19,15 @@ import yaml
 from rl_zoo3 import exp_manager
 from rl_zoo3.utils import StoreDict, get_latest_run_id
 from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from sb3_contrastive.crl import ContrastiveRL
 
 ALGO = "contrastive_rl"
-# Keys of the yaml entry that are not arguments of ContrastiveRL.
-ENTRY_ONLY = ("n_timesteps", "policy", "dataset", "monitor_kwargs")
+# Keys of the yaml entry that are not arguments of ContrastiveRL; the env keys build the env, as in rl_zoo3.
+ENTRY_ONLY = ("n_timesteps", "policy", "dataset", "monitor_kwargs", "n_envs", "vec_env_class")
 
 
 def read_entry(conf_file: str | os.PathLike, env_id: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -85,9 +87,17 @@ def train_offline(argv: list[str]) -> Path:
         eval(entry["monitor_kwargs"]) if isinstance(entry.get("monitor_kwargs"), str) else entry.get("monitor_kwargs", {})
     )
     hyperparams = {key: value for key, value in entry.items() if key not in ENTRY_ONLY}
+    # The buffer has a column per env (the dataset's episodes are spread over them); online steps use them all.
+    env = make_vec_env(
+        args.env,
+        n_envs=int(entry.get("n_envs", 1)),
+        seed=args.seed,
+        monitor_kwargs=monitor_kwargs,
+        vec_env_cls=SubprocVecEnv if entry.get("vec_env_class") == "subproc" else DummyVecEnv,
+    )
     model = ContrastiveRL(
         entry.get("policy", "MultiInputPolicy"),
-        Monitor(gym.make(args.env), **monitor_kwargs),
+        env,
         seed=args.seed,
         tensorboard_log=args.tensorboard_log,
         device=args.device,
