@@ -40,6 +40,8 @@ sb3_contrastive/PointNineRooms-v0:
   <<: *long
 sb3_contrastive/AntUMaze-v0:
   <<: *push
+  # 700-step episodes over 4 envs: HER samples only once an episode has ended (Table 2's 10,000 random steps).
+  learning_starts: 10000
 sb3_contrastive/SawyerPush-v0:
   <<: *push
 sb3_contrastive/SawyerBin-v0:
