@@ -34,7 +34,10 @@ def test_every_suite_names_registered_envs_and_configured_agents(name):
             env_settings = {key: hyperparams.pop(key) for key in ENV_KEYS if key in hyperparams}
             env, _ = make_envs(env_id, gamma=hyperparams.get("gamma", 0.99), seed=0, **{"normalize": False, **env_settings})
             hyperparams = make_action_noise(hyperparams, env.action_space.shape[0])
-            ALGORITHMS[algo][0]("MultiInputPolicy", env, **{**hyperparams, "buffer_size": 1_000}, device="cpu")
+            model = ALGORITHMS[algo][0]("MultiInputPolicy", env, **{**hyperparams, "buffer_size": 1_000}, device="cpu")
+            # Learning starts once every env has ended an episode (HerReplayBuffer cannot sample before).
+            episode_steps = gym.spec(env_id).max_episode_steps
+            assert model.learning_starts >= env.num_envs * episode_steps, (env_id, agent, model.learning_starts)
 
 
 def test_baselines_use_her_with_future_goals_and_td3_gets_gaussian_noise():
