@@ -26,16 +26,16 @@ def test_spaces_checkers_and_time_limit(env_id):
     check_env(env.unwrapped)
     gym_check_env(env.unwrapped, skip_render_check=False)
     obs, info = env.reset(seed=0)
-    image = env.unwrapped.image
-    shapes = {"observation": (11,), "achieved_goal": (3,), "desired_goal": (3,)}
+    image, goal_dim = env.unwrapped.image, 7 if env.unwrapped.goal == "state" else 3
+    shapes = {"observation": (11,), "achieved_goal": (goal_dim,), "desired_goal": (goal_dim,)}
     for key, shape in shapes.items():
         assert obs[key].shape == ((64, 64, 3) if image else shape) and obs[key].dtype == (np.uint8 if image else np.float64)
         assert env.observation_space[key].contains(obs[key])
     assert {"is_success", "achieved_position", "desired_position"} <= set(info)
     if not image:  # observation: hand xyz, gripper opening, object xyz, object quaternion
-        np.testing.assert_array_equal(obs["achieved_goal"], obs["observation"][4:7])
-        np.testing.assert_array_equal(obs["achieved_goal"], info["achieved_position"])
-        np.testing.assert_array_equal(obs["desired_goal"], info["desired_position"])
+        np.testing.assert_array_equal(obs["achieved_goal"][-3:], obs["observation"][4:7])
+        np.testing.assert_array_equal(obs["achieved_goal"][-3:], info["achieved_position"])
+        np.testing.assert_array_equal(obs["desired_goal"][-3:], info["desired_position"])
     # compute_reward through the wrappers, as HER-style code and SB3's vec envs call it.
     reward = env.get_wrapper_attr("compute_reward")(obs["achieved_goal"], obs["desired_goal"], info)
     vec_env = DummyVecEnv([lambda: Monitor(gym.make(env_id))])

@@ -70,7 +70,7 @@ def test_state_goal_wrapper_refuses_slots_that_do_not_fit():
 
 @pytest.mark.parametrize(("task", "hand_offset", "gripper"), [("push", 0.0, 0.5), ("bin", 0.03, 0.4)])
 def test_sawyer_state_goal_layout(task, hand_offset, gripper):
-    env = gym.make(f"sb3_contrastive/Sawyer{task.capitalize()}-v0", goal="state")
+    env = gym.make(f"sb3_contrastive/Sawyer{task.capitalize()}StateGoal-v0")  # registered with goal="state"
     plain = gym.make(f"sb3_contrastive/Sawyer{task.capitalize()}-v0")
     assert env.observation_space["desired_goal"].shape == (7,)
     for (obs, info), (plain_obs, plain_info) in zip(rollout(env, 10), rollout(plain, 10), strict=True):

@@ -108,6 +108,13 @@ sb3_contrastive/SawyerPush-v0: &sawyer
 sb3_contrastive/SawyerBin-v0:
   <<: *sawyer
 
+# The same tasks with the paper code's 7-d goals (hand, gripper and object; success still reads the object).
+sb3_contrastive/SawyerPushStateGoal-v0:
+  <<: *sawyer
+
+sb3_contrastive/SawyerBinStateGoal-v0:
+  <<: *sawyer
+
 # Image tasks (Table 2): train-collect interval 64 and a learned entropy coefficient (target 0, as above).
 sb3_contrastive/SawyerPushImage-v0: &sawyer_image
   n_timesteps: !!float 1e6

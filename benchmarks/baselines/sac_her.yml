@@ -46,3 +46,7 @@ sb3_contrastive/SawyerPush-v0:
   <<: *push
 sb3_contrastive/SawyerBin-v0:
   <<: *push
+sb3_contrastive/SawyerPushStateGoal-v0:
+  <<: *push
+sb3_contrastive/SawyerBinStateGoal-v0:
+  <<: *push

@@ -22,6 +22,17 @@ ENVS = {
     "sb3_contrastive/SawyerPushImage-v0": ("sb3_contrastive.envs.sawyer:SawyerGoalEnv", {"task": "push", "image": True}, 150),
     "sb3_contrastive/SawyerBin-v0": ("sb3_contrastive.envs.sawyer:SawyerGoalEnv", {"task": "bin"}, 150),
     "sb3_contrastive/SawyerBinImage-v0": ("sb3_contrastive.envs.sawyer:SawyerGoalEnv", {"task": "bin", "image": True}, 150),
+    # The paper code's 7-d goals (hand, gripper, object), so that a yaml entry can choose them by env id.
+    "sb3_contrastive/SawyerPushStateGoal-v0": (
+        "sb3_contrastive.envs.sawyer:SawyerGoalEnv",
+        {"task": "push", "goal": "state"},
+        150,
+    ),
+    "sb3_contrastive/SawyerBinStateGoal-v0": (
+        "sb3_contrastive.envs.sawyer:SawyerGoalEnv",
+        {"task": "bin", "goal": "state"},
+        150,
+    ),
     "sb3_contrastive/PointNineRoomsImage-v0": (
         "sb3_contrastive.envs.point_maze:PointMazeEnv",
         {"maze": "nine_rooms", "image": True},
