@@ -7,6 +7,7 @@ own log folder, fanned out on this machine or a cluster, then aggregated into a 
     python -m benchmarks.suite objectives                                     # every critic objective
     python -m benchmarks.suite ablations                                      # the paper code's details
     python -m benchmarks.suite fetch_push                                     # push: equal wall-clock
+    python -m benchmarks.suite fetch_push_60 --seeds 0                        # push: 60 minutes a run
     python -m benchmarks.suite quick --report                                 # only aggregate what has run
 
 Jobs write ``benchmarks/results/<suite>/<env>/<agent>/seed_<seed>`` (SB3 CSV and tensorboard logs,
@@ -85,6 +86,10 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     ),
     "sac_her": ("sac_her", {}),
     "td3_her": ("td3_her", {}),
+    # The baselines at the update-to-data ratio that did best in the hard-task issue's FetchPush probe:
+    # 8 updates per 64 env steps (1/8) instead of the yaml's 32 (1/2).
+    "sac_her_utd_1_8": ("sac_her", {"gradient_steps": 8}),
+    "td3_her_utd_1_8": ("td3_her", {"gradient_steps": 8}),
 }
 
 
@@ -223,9 +228,19 @@ SUITES = {
             "sb3_contrastive/SawyerBin-v0": Task(2_000_000, 10_000, max_minutes=25),
             # 700-step episodes: 50 evaluation episodes are 35,000 env steps.
             "sb3_contrastive/AntUMaze-v0": Task(2_000_000, 25_000, max_minutes=25),
+            # The paper code's 7-d goals (hand, gripper, object), which lifted FetchPush above its floor: 40 minutes.
+            "sb3_contrastive/SawyerPushStateGoal-v0": Task(2_000_000, 10_000, max_minutes=40, agents=("contrastive_rl",)),
+            "sb3_contrastive/SawyerBinStateGoal-v0": Task(2_000_000, 10_000, max_minutes=40, agents=("contrastive_rl",)),
         },
         agents=["contrastive_rl", "sac_her"],
         seeds=[0, 1],
+    ),
+    # FetchPush at the full budget (60 minutes a run, two side by side): ContrastiveRL's shipped entry
+    # against SAC + HER at its better update-to-data ratio (benchmarks/RESULTS.md, "FetchPush in 60 minutes").
+    "fetch_push_60": Suite(
+        tasks={"FetchPush-v4": Task(4_000_000, 10_000, max_minutes=60)},
+        agents=["contrastive_rl", "sac_her_utd_1_8"],
+        seeds=[0, 1, 2],
     ),
 }
 
