@@ -90,6 +90,23 @@ def test_sawyer_state_goal_layout(task, hand_offset, gripper):
         gym.make(f"sb3_contrastive/Sawyer{task.capitalize()}-v0", goal="state", image=True)
 
 
+def test_sawyer_state_goal_hand_entries_are_reachable():
+    # Push reads the fingertips' midpoint, as the paper's code does: lowered onto the table, the hand gets to
+    # the puck's height, where the commanded goal puts it (the hand body, 4.5 cm above the fingertips, stops
+    # 2.7 cm above that height).
+    env = gym.make("sb3_contrastive/SawyerPushStateGoal-v0")
+    obs, _ = env.reset(seed=0)
+    for _ in range(40):
+        obs, *_ = env.step(np.array([0.0, 0.0, -1.0, 0.0], dtype=np.float32))
+    np.testing.assert_array_equal(obs["observation"][:3], env.unwrapped.sawyer.tcp_center)
+    assert abs(obs["achieved_goal"][2] - obs["desired_goal"][2]) < 0.02
+    assert env.unwrapped.data.body("hand").xpos[2] > obs["desired_goal"][2] + 0.02
+    # Bin reads the hand body, as that task's code does (its commanded hand is 3 cm above the goal).
+    bin_env = gym.make("sb3_contrastive/SawyerBinStateGoal-v0")
+    obs, _ = bin_env.reset(seed=0)
+    np.testing.assert_array_equal(obs["observation"][:3], bin_env.unwrapped.data.body("hand").xpos)
+
+
 @pytest.mark.slow
 def test_contrastive_rl_and_her_train_on_state_goals():
     env = make_vec_env("FetchPush-v4", n_envs=2, wrapper_class=FetchStateGoal)

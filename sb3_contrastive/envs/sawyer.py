@@ -9,15 +9,19 @@ from gymnasium import spaces
 
 from sb3_contrastive.envs.mujoco_images import OffscreenCamera, goal_info, preserved_state, reward_from_info, sparse_reward
 
-# Per task: the Meta-World v3 env, and the free camera of the images (in front of the table, looking back
-# at the robot and down at 45 degrees, framed on the object's and the goals' region).
+# Per task: the Meta-World v3 env, the point the state's hand xyz reads (the paper's code, its env_utils.py:
+# the fingertips' midpoint for push, which reaches the puck's height; the hand body, 4.5 cm above it, for bin),
+# and the free camera of the images (in front of the table, looking back at the robot and down at 45 degrees,
+# framed on the object's and the goals' region).
 TASKS: dict[str, dict[str, Any]] = {
     "push": {
         "env_name": "push-v3",
+        "hand": "fingertips",
         "camera": {"lookat": (0.0, 0.7, 0.08), "distance": 0.65, "azimuth": -90.0, "elevation": -45.0},
     },
     "bin": {
         "env_name": "bin-picking-v3",
+        "hand": "body",
         "camera": {"lookat": (0.0, 0.7, 0.05), "distance": 0.75, "azimuth": -90.0, "elevation": -45.0},
     },
 }
@@ -47,9 +51,10 @@ class SawyerGoalEnv(gym.Env):
     starts are Meta-World's ranges; every draw comes from ``self.np_random``, so that ``reset(seed=...)``
     repeats an episode. The episode goes on after success (the time limit of 150 steps ends it).
 
-    State version: ``observation`` = hand xyz, gripper opening (0 closed, 1 open), object xyz, object
-    quaternion (wxyz), 11 values; ``achieved_goal`` = object xyz; ``desired_goal`` = goal xyz. With
-    ``goal="state"`` (the paper's code) both goals are 7-d instead, the first 7 entries of the state: the
+    State version: ``observation`` = hand xyz (push: the fingertips' midpoint; bin: the hand body), gripper
+    opening (0 closed, 1 open), object xyz, object quaternion (wxyz), 11 values; ``achieved_goal`` = object
+    xyz; ``desired_goal`` = goal xyz. With ``goal="state"`` (the paper's code) both goals are 7-d instead,
+    the first 7 entries of the state: the
     achieved goal is the hand, the gripper and the object, and the commanded goal puts the hand at the
     goal (3 cm above it for bin), the gripper at 0.5 (push) or 0.4 (bin), and the object at the goal;
     ``compute_reward`` then compares the object entries (4:7). Positions
@@ -148,7 +153,7 @@ class SawyerGoalEnv(gym.Env):
         return self.data.body("obj").xpos.copy()
 
     def _state(self) -> np.ndarray:
-        hand = self.data.body("hand").xpos
+        hand = self.sawyer.tcp_center if TASKS[self.task]["hand"] == "fingertips" else self.data.body("hand").xpos
         gripper = np.linalg.norm(self.data.body("rightclaw").xpos - self.data.body("leftclaw").xpos)
         gripper = np.clip(gripper / 0.1, 0.0, 1.0)  # Meta-World's normalisation: the fingers open ~0.1 m
         return np.concatenate([hand, [gripper], self.object_position(), self.data.body("obj").xquat])
