@@ -228,8 +228,8 @@ SUITES = {
             "sb3_contrastive/SawyerBin-v0": Task(2_000_000, 10_000, max_minutes=25),
             # 700-step episodes: 50 evaluation episodes are 35,000 env steps.
             "sb3_contrastive/AntUMaze-v0": Task(2_000_000, 25_000, max_minutes=25),
-            # The paper code's 7-d goals (hand, gripper, object), which lifted FetchPush above its floor: 40 minutes.
-            "sb3_contrastive/SawyerPushStateGoal-v0": Task(2_000_000, 10_000, max_minutes=40, agents=("contrastive_rl",)),
+            # The paper code's 7-d goals (hand, gripper, object), which lifted FetchPush above its floor.
+            "sb3_contrastive/SawyerPushStateGoal-v0": Task(2_000_000, 10_000, max_minutes=30, agents=("contrastive_rl",)),
             "sb3_contrastive/SawyerBinStateGoal-v0": Task(2_000_000, 10_000, max_minutes=40, agents=("contrastive_rl",)),
         },
         agents=["contrastive_rl", "sac_her"],
