@@ -356,6 +356,31 @@ def _steps_range(summaries: list[dict[str, Any]]) -> str:
     return str(steps[0]) if steps[0] == steps[-1] else f"{steps[0]}-{steps[-1]}"
 
 
+def floor_file(results: Path, env_id: str, seed: int | str) -> Path:
+    """
+    :param seed: The runs' seed (``"*"``: a pattern for every seed's)
+    :return: Where ``benchmarks.zero_action``'s output goes: the never-moving policy's success on a seed's evaluation episodes
+    """
+    return results / f"zero_action_{env_id.replace('/', '_')}_seed_{seed}.json"
+
+
+def _over_floor(summaries: list[dict[str, Any]], floors: dict[int, list[float]], n: int = 5) -> str:
+    """
+    :return: Mean over seeds of the any-step success minus the zero-action floor on the same episodes, over the
+        first and the last ``n`` evaluations of each run ("-" where no seed has its floor)
+    """
+    over = [
+        np.subtract(s["curve_success_any"], floors[s["seed"]][: len(s["curve_success_any"])])
+        for s in summaries
+        if len(floors.get(s["seed"], [])) >= len(s["curve_success_any"])
+    ]
+    if not over:
+        return "-"
+    first, last = np.mean([o[:n].mean() for o in over]), np.mean([o[-n:].mean() for o in over])
+    seeds = "" if len(over) == len(summaries) else f" ({len(over)} of {len(summaries)} seeds)"
+    return f"{first:+.2f} / {last:+.2f}{seeds}"
+
+
 def write_report(suite: Suite, results: Path) -> str:
     """
     Aggregate the summaries of a suite into ``table.md`` and one ``curves_<env>.png`` per task.
@@ -365,12 +390,17 @@ def write_report(suite: Suite, results: Path) -> str:
     :return: The markdown table
     """
     columns = ["task", "agent", "seeds", "steps", "success (final step)", "success (any step)", "wall time (s)",
-               "env steps to 0.9 (any step)"]  # fmt: skip
+               "env steps to 0.9 (any step)", "any step over the zero-action floor, first / last 5 evaluations"]  # fmt: skip
     lines = ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns)]
     commands, machines = [], set()
     for env_id, task in suite.tasks.items():
         # Success against env steps and, where the runs recorded it, against training wall-clock seconds.
         fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
+        # The never-moving policy on each seed's evaluation episodes, where benchmarks.zero_action has written it.
+        floors = {
+            int(path.stem.rsplit("_", 1)[1]): json.loads(path.read_text())
+            for path in results.glob(floor_file(results, env_id, "*").name)
+        }
         for agent in task.agents or suite.agents:
             summaries = [
                 json.loads(p.read_text())
@@ -382,7 +412,7 @@ def write_report(suite: Suite, results: Path) -> str:
             lines.append(
                 f"| {env_id} | {agent} | {len(summaries)} | {_steps_range(summaries)} "
                 f"| {_mean_std(final)} | {_mean_std(any_step)} | {np.mean([s['train_seconds'] for s in summaries]):.0f} "
-                f"| {_steps_to(summaries, 0.9)} |"
+                f"| {_steps_to(summaries, 0.9)} | {_over_floor(summaries, floors)} |"
             )
             commands.append(summaries[0].get("command", "").replace(f"{ROOT}/", ""))
             machines.update(s["machine"] for s in summaries if "machine" in s)
@@ -396,12 +426,11 @@ def write_report(suite: Suite, results: Path) -> str:
             for ax, x in zip(axes, x_axes, strict=False):
                 ax.plot(x, mean, label=f"{agent} ({len(summaries)} seeds)")
                 ax.fill_between(x, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.15)
-        # The never-moving policy on the same evaluation episodes, where benchmarks.zero_action has written it.
-        floor_file = results / f"zero_action_{env_id.replace('/', '_')}.json"
-        if floor_file.exists():
-            floor = json.loads(floor_file.read_text())
-            steps = np.arange(1, len(floor) + 1) * task.eval_freq
-            axes[0].plot(steps, floor, color="grey", linestyle="--", label="zero action (same episodes)")
+        if floors:
+            n_points = min(len(floor) for floor in floors.values())
+            floor = np.mean([floor[:n_points] for floor in floors.values()], axis=0)
+            steps = np.arange(1, n_points + 1) * task.eval_freq
+            axes[0].plot(steps, floor, color="grey", linestyle="--", label=f"zero action (same episodes, {len(floors)} seeds)")
         for ax, xlabel in zip(axes, ["env steps", "training wall-clock (minutes, mean over seeds)"], strict=True):
             ax.set(xlabel=xlabel, ylabel="success rate (any step)", ylim=(-0.02, 1.02), title=env_id)
             ax.grid(alpha=0.3)

@@ -2,8 +2,11 @@
 The success of a policy that never moves, on the very evaluation episodes ``train_eval`` runs: the floor that a
 learning curve must rise above (on FetchPush the block starts near its goal in 4-14 % of the episodes).
 
-    python -m benchmarks.zero_action --env FetchPush-v4 --evaluations 20 --eval-episodes 50 [--seed 0] \
-        > benchmarks/results/fetch_push/zero_action_FetchPush-v4.json   # drawn by the suite's report
+    python -m benchmarks.zero_action --env FetchPush-v4 --evaluations 20 --eval-episodes 50 --seed 0 \
+        > benchmarks/results/fetch_push/zero_action_FetchPush-v4_seed_0.json
+
+The suite's report draws ``<suite folder>/zero_action_<env id, / as _>_seed_<seed>.json`` (mean over the seeds
+that have one) and subtracts each seed's floor from that seed's curve.
 
 ``train_eval`` evaluates on one env seeded ``seed + 1000`` and never reseeds it; each evaluation starts with a
 reset (``evaluate_policy``), then plays ``eval_episodes`` episodes. A policy whose actions are all 0 is run the

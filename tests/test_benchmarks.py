@@ -11,7 +11,9 @@ import torch as th
 from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, load_hyperparams, make_action_noise
 from benchmarks.suite import AGENTS, SUITES, Suite, Task, launch, suite_jobs, write_report
 from benchmarks.train_eval import make_envs, train_eval
+from benchmarks.zero_action import zero_action_success
 from sb3_contrastive import ContrastiveRL
+from sb3_contrastive.common.evaluation import evaluate_success
 
 gym.register_envs(gymnasium_robotics)
 TINY = Suite(
@@ -71,6 +73,40 @@ def test_local_launcher_runs_each_job_in_its_own_folder_once_and_reports(tmp_pat
     rows = [line for line in table.splitlines() if line.startswith("| sb3_contrastive/PointReach-v0")]
     assert [row.split("|")[2].strip() for row in rows] == TINY.agents and all(row.split("|")[3].strip() == "2" for row in rows)
     assert (tmp_path / "table.md").read_text() == table and (tmp_path / "curves_sb3_contrastive_PointReach-v0.png").exists()
+
+
+def test_report_pairs_each_seed_with_its_zero_action_floor(tmp_path):
+    suite = Suite({"FetchPush-v4": Task(60, 10)}, ["contrastive_rl", "sac_her"], [0, 1])
+    curves = {("contrastive_rl", 0): [0.1, 0.2, 0.3], ("contrastive_rl", 1): [0.0, 0.4, 0.4], ("sac_her", 0): [0.1, 0.1]}
+    for (agent, seed), curve in curves.items():
+        run = tmp_path / "FetchPush-v4" / agent / f"seed_{seed}"
+        run.mkdir(parents=True)
+        evaluations = np.arange(1, len(curve) + 1)
+        summary = {"seed": seed, "steps": 10 * len(curve), "success_final": 0.0, "success_any": curve[-1],
+                   "train_seconds": 1.0, "curve_timesteps": (10 * evaluations).tolist(),
+                   "curve_train_seconds": (60.0 * evaluations).tolist(), "curve_success_any": curve}  # fmt: skip
+        (run / "summary.json").write_text(json.dumps(summary))
+    (tmp_path / "zero_action_FetchPush-v4_seed_0.json").write_text("[0.1, 0.0, 0.1, 0.5]")
+    table = write_report(suite, tmp_path)
+    over = {row.split("|")[2].strip(): row.split("|")[-2].strip() for row in table.splitlines() if row.startswith("| Fetch")}
+    # Seed 0 alone has a floor: (0.0 + 0.2 + 0.2) / 3 over its 3 evaluations (fewer than 5, so first = last).
+    assert over == {"contrastive_rl": "+0.13 / +0.13 (1 of 2 seeds)", "sac_her": "+0.05 / +0.05"}
+    (tmp_path / "zero_action_FetchPush-v4_seed_1.json").write_text("[0.0, 0.0, 0.2]")
+    table = write_report(suite, tmp_path)
+    assert "| +0.17 / +0.17 |" in table  # the mean of seed 0's +0.13 and seed 1's +0.20
+    assert (tmp_path / "curves_FetchPush-v4.png").exists()
+
+
+def test_zero_action_floor_sees_the_episodes_train_eval_evaluates_on():
+    class ZeroPolicy:
+        def predict(self, observation, state=None, episode_start=None, deterministic=True):
+            return np.zeros((1, 4), dtype=np.float32), None
+
+    _, eval_env = make_envs("FetchPush-v4", normalize=False, gamma=0.99, seed=3)
+    rates = [evaluate_success(ZeroPolicy(), eval_env, n_eval_episodes=20)["success_any"] for _ in range(3)]
+    assert zero_action_success("FetchPush-v4", evaluations=3, eval_episodes=20, seed=3) == rates
+    # Another seed's episodes give another floor: the comparison above tells episodes apart.
+    assert zero_action_success("FetchPush-v4", evaluations=3, eval_episodes=20, seed=4) != rates
 
 
 @pytest.mark.slow
