@@ -7,7 +7,7 @@ own log folder, fanned out on this machine or a cluster, then aggregated into a 
     python -m benchmarks.suite objectives                                     # every critic objective
     python -m benchmarks.suite ablations                                      # the paper code's details
     python -m benchmarks.suite fetch_push                                     # push: equal wall-clock
-    python -m benchmarks.suite fetch_push_60 --seeds 0                        # push: 60 minutes a run
+    python -m benchmarks.suite fetch_push_60                                  # push: 60 minutes a run
     python -m benchmarks.suite quick --report                                 # only aggregate what has run
 
 Jobs write ``benchmarks/results/<suite>/<env>/<agent>/seed_<seed>`` (SB3 CSV and tensorboard logs,
@@ -90,6 +90,10 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     # 8 updates per 64 env steps (1/8) instead of the yaml's 32 (1/2).
     "sac_her_utd_1_8": ("sac_her", {"gradient_steps": 8}),
     "td3_her_utd_1_8": ("td3_her", {"gradient_steps": 8}),
+    # rl-zoo's tuned FetchPush settings (TQC's entry in its tqc.yml and her.yml: gamma 0.95, lr 1e-3, tau 0.05) on
+    # the yaml's [256, 256] networks and batch 256 (theirs, three 512-unit layers and batch 2048, take ~50x the
+    # arithmetic per update), at 1/8.
+    "sac_her_zoo_push_utd_1_8": ("sac_her", {"gamma": 0.95, "learning_rate": 1e-3, "tau": 0.05, "gradient_steps": 8}),
 }
 
 
@@ -239,7 +243,7 @@ SUITES = {
     # against SAC + HER at its better update-to-data ratio (benchmarks/RESULTS.md, "FetchPush in 60 minutes").
     "fetch_push_60": Suite(
         tasks={"FetchPush-v4": Task(4_000_000, 10_000, max_minutes=60)},
-        agents=["contrastive_rl", "sac_her_utd_1_8"],
+        agents=["contrastive_rl", "sac_her_utd_1_8", "sac_her_zoo_push_utd_1_8"],
         seeds=[0, 1, 2],
     ),
 }

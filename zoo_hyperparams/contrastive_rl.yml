@@ -26,8 +26,8 @@ FetchPush-v4:
   # and at the block's slots (benchmarks/RESULTS.md, "FetchPush": the block-only goal stays at the
   # zero-action rate).
   env_wrapper: sb3_contrastive.envs.state_goals.FetchStateGoal
-  # For a CPU box: 4 envs and 32 updates per 64 env steps (update-to-data ratio 1/2, ~95 env steps/s beside
-  # another run on 2 cores) instead of the paper's 1 update per env step.
+  # For a CPU box: 4 envs and 32 updates per 64 env steps (update-to-data ratio 1/2; beside another run on
+  # 2 cores ~95 env steps/s on an Intel Xeon, ~55 on an AMD EPYC) instead of the paper's 1 update per env step.
   n_envs: 4
   train_freq: 16
   gradient_steps: 32
