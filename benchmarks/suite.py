@@ -15,8 +15,9 @@ deterministic evaluations, ``summary.json``); a job whose ``summary.json`` exist
 ``--launcher local`` runs ``--workers`` jobs at once (one torch thread each); ``ray`` submits them to a
 Ray cluster (``--ray-address``, or a local one); ``submitit`` to Slurm (or to local processes where
 there is no Slurm). Workers must see this repository at the same path (a shared file system).
-The report is ``table.md`` (final success mean +- std over seeds, steps, wall time, command, machine)
-and ``curves_<env>.png`` (success over training, mean +- std over seeds) in the suite's folder.
+The report is ``table.md`` (final success mean +- std over seeds, steps, wall time, command, machine, and
+where ``benchmarks.zero_action`` has written a seed's floor, the success over it) and ``curves_<env>.png``
+(success over training, mean +- std over seeds) in the suite's folder.
 """
 
 import argparse
