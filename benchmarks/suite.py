@@ -241,10 +241,11 @@ SUITES = {
         seeds=[0, 1],
     ),
     # FetchPush at the issue's full budget (60 minutes a run, two side by side): ContrastiveRL's shipped entry
-    # against SAC + HER at its better update-to-data ratio (benchmarks/RESULTS.md, "FetchPush in 60 minutes").
+    # against SAC + HER and TD3 + HER at their better update-to-data ratio (benchmarks/RESULTS.md, "FetchPush in
+    # 60 minutes").
     "fetch_push_60": Suite(
         tasks={"FetchPush-v4": Task(4_000_000, 10_000, max_minutes=60)},
-        agents=["contrastive_rl", "sac_her_utd_1_8", "sac_her_zoo_push_utd_1_8"],
+        agents=["contrastive_rl", "sac_her_utd_1_8", "sac_her_zoo_push_utd_1_8", "td3_her_utd_1_8"],
         seeds=[0, 1, 2],
     ),
 }
