@@ -1,11 +1,17 @@
 import os
 
-import pytest
-from gymnasium.wrappers import TimeLimit
+# Before torch and MuJoCo are imported: offscreen rendering, and one thread per test process (pytest-xdist runs
+# one worker per core; the subprocesses that tests start inherit both).
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from sb3_contrastive.envs import PointReachEnv
+import pytest  # noqa: E402
+import torch as th  # noqa: E402
+from gymnasium.wrappers import TimeLimit  # noqa: E402
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering, before any MuJoCo import
+from sb3_contrastive.envs import PointReachEnv  # noqa: E402
+
+th.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
 
 # Small, fast settings shared by the behaviour tests (the defaults are the paper's, sized for 1M steps).
 FAST = dict(
