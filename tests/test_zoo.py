@@ -52,7 +52,8 @@ def test_yaml_strings_naming_our_classes_resolve(tmp_path):
 def test_train_enjoy_and_parallel_optimize(tmp_path):
     env_id = "sb3_contrastive/PointReach-v0"
     zoo("train", "--algo", "contrastive_rl", "--env", env_id, "-conf", str(CONF), "-n", "400", "-f", "logs", "--seed", "1",
-        "--eval-freq", "200", "--eval-episodes", "3", "--save-freq", "200", "--tensorboard-log", "tb", "-P", *QUICK, cwd=tmp_path)
+        "--eval-freq", "200", "--eval-episodes", "3", "--save-freq", "200", "--tensorboard-log", "tb", "-P", *QUICK,
+        cwd=tmp_path)
     run = next((tmp_path / "logs" / "contrastive_rl").iterdir())
     assert (run / "evaluations.npz").exists() and list(run.glob("rl_model_*_steps.zip")) and (tmp_path / "tb").exists()
 
@@ -67,8 +68,8 @@ def test_train_enjoy_and_parallel_optimize(tmp_path):
                "-conf", str(CONF), "-optimize", "--n-trials", "1", "--n-jobs", "1", "--storage", str(storage),
                "--study-name", "crl", "--sampler", "random", "--pruner", "none", "-n", "300", "--n-evaluations", "1",
                "--eval-episodes", "2", "-f", "opt_logs", "--no-optim-plots", *QUICK]
-    workers = [subprocess.Popen([*command, "--seed", str(seed)], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True) for seed in (10, 11)]
+    workers = [subprocess.Popen([*command, "--seed", str(seed)], cwd=tmp_path, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True) for seed in (10, 11)]
     outputs = [worker.communicate(timeout=600)[0] for worker in workers]
     assert all(worker.returncode == 0 for worker in workers), outputs[0][-2000:] + outputs[1][-2000:]
     study = optuna.load_study(study_name="crl", storage=optuna.storages.JournalStorage(

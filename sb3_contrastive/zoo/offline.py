@@ -5,8 +5,9 @@ Offline training in rl-zoo's layout, for what rl_zoo3 itself has no command for:
         [--dataset D4RL/antmaze/umaze-v1 | --dataset episodes.npz] [-n 1000000] [-f logs] [--seed 0] [-params key:value ...]
 
 The yaml entry is rl-zoo style (``n_timesteps`` counts gradient steps; ``dataset`` names the default
-dataset; ``n_envs`` and ``vec_env_class`` build the env, whose buffer has a column per env). The run folder is ``<folder>/contrastive_rl/<env>_<id>/`` with ``<env>.zip``, ``evaluations.npz``,
-``best_model.zip`` and ``<env>/config.yml``, so rl_zoo3's ``enjoy`` evaluates it like any other run.
+dataset; ``n_envs`` and ``vec_env_class`` build the env, whose buffer has a column per env). The run folder
+is ``<folder>/contrastive_rl/<env>_<id>/`` with ``<env>.zip``, ``evaluations.npz``, ``best_model.zip`` and
+``<env>/config.yml``, so rl_zoo3's ``enjoy`` evaluates it like any other run.
 """
 
 import argparse
