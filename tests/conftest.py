@@ -5,13 +5,19 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import pytest  # noqa: E402
-import torch as th  # noqa: E402
-from gymnasium.wrappers import TimeLimit  # noqa: E402
+import pytest
+import torch as th
+from gymnasium.wrappers import TimeLimit
 
-from sb3_contrastive.envs import PointReachEnv  # noqa: E402
+from sb3_contrastive.envs import PointReachEnv
 
 th.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Slow tests first, the rest in file order: handed out in this order, the workers end on short tests, together."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
 
 # Small, fast settings shared by the behaviour tests (the defaults are the paper's, sized for 1M steps).
 FAST = dict(

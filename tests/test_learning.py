@@ -8,7 +8,15 @@ from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.common.evaluation import evaluate_success
 from sb3_contrastive.crl.crl import CRITIC_LOSSES
 
+pytestmark = pytest.mark.slow
+
 ENV_ID = "sb3_contrastive/PointReach-v0"
+# Env steps per objective: ~1,500 past where seed 0's success, evaluated every 512 steps, stays at 0.82 or more
+# from (cpc_backward 1.5k, cpc_symmetric 2k, nce+c_learning 3k, nce 3.5k); C-learning reaches 0.72 only at 5k and
+# forward CPC 0.62 at 5.6k, so they keep 6k.
+STEPS = {
+    "nce": 5_000, "cpc": 6_000, "cpc_backward": 3_000, "cpc_symmetric": 3_500, "nce+c_learning": 4_500, "c_learning": 6_000,
+}  # fmt: skip
 
 
 def seeded_env(seed: int) -> gym.Env:
@@ -35,9 +43,9 @@ def test_learns_point_reach(loss):
         device="cpu",
     )
     random_policy = evaluate_success(model, seeded_env(100), n_eval_episodes=50, deterministic=False)
-    model.learn(6_000)
+    model.learn(STEPS[loss])
     trained = evaluate_success(model, seeded_env(200), n_eval_episodes=50)
-    # 120 episodes take the policy from ~10 % (random) to 75-95 % of goals reached within 0.1 (seed 0);
+    # 60-120 episodes take the policy from ~10 % (random) to 75-95 % of goals reached within 0.1 (seed 0);
     # forward CPC plateaus lower on this task (0.52-0.64 from 6k to 9k steps, with 1 or 2 threads).
     assert random_policy["success_any"] < 0.2
     assert trained["success_any"] >= (0.4 if loss == "cpc" else 0.7), trained

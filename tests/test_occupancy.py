@@ -64,6 +64,7 @@ def train_critic(
     return model, env
 
 
+@pytest.mark.slow
 def test_nce_critic_recovers_occupancy_ratio():
     model, env = train_critic("nce")
     # Binary NCE with one positive and B - 1 negatives per row: exp f* = ratio / (B - 1).
@@ -71,6 +72,7 @@ def test_nce_critic_recovers_occupancy_ratio():
     assert error.mean() < MEAN_TOL and error.max() < MAX_TOL, np.round(error, 2)
 
 
+@pytest.mark.slow
 def test_cpc_critic_recovers_occupancy_ratio_up_to_row_constant():
     model, env = train_critic("cpc")
     logits, truth = learned_logits(model, env.n_states), true_log_ratio(env)
@@ -81,6 +83,7 @@ def test_cpc_critic_recovers_occupancy_ratio_up_to_row_constant():
     assert error.mean() < MEAN_TOL and error.max() < MAX_TOL, np.round(error, 2)
 
 
+@pytest.mark.slow
 def test_backward_cpc_critic_recovers_occupancy_ratio_up_to_goal_constant():
     # Softmax over state-actions: f* = log p(s, a | g) / p(s, a) + c(g) = log ratio + c(g).
     model, env = train_critic("cpc_backward")
@@ -89,6 +92,7 @@ def test_backward_cpc_critic_recovers_occupancy_ratio_up_to_goal_constant():
     assert centred.mean() < MEAN_TOL and centred.max() < MAX_TOL, np.round(centred, 2)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("loss", ["nce+c_learning", "c_learning"])
 def test_td_critics_recover_occupancy_ratio(loss):
     """
@@ -101,6 +105,7 @@ def test_td_critics_recover_occupancy_ratio(loss):
     assert error.mean() < MEAN_TOL and error.max() < MAX_TOL, np.round(error, 2)
 
 
+@pytest.mark.slow
 def test_nce_critic_divides_by_a_non_uniform_goal_marginal():
     """
     A chain whose states are not equally likely (each moves with its own probability; starts drawn from the
