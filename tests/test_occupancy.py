@@ -13,6 +13,7 @@ GAMMA, BATCH = 0.5, 256
 # 20,000 transitions leave the rarest (s, a, g) cells (ratio 0.18) with ~70 positives each, so their
 # log-ratio carries ~0.15 of sampling noise: the bounds are on the mean and the worst cell.
 MEAN_TOL, MAX_TOL = 0.15, 0.5
+SHORT = (1_000, 750)  # enough gradient steps for every objective but binary NCE (see train_critic)
 
 
 def true_log_ratio(env: RingEnv, goal_marginal: np.ndarray | None = None) -> np.ndarray:
@@ -41,8 +42,13 @@ def learned_logits(model: ContrastiveRL, n_states: int) -> np.ndarray:
 
 
 def train_critic(
-    loss: str, env: RingEnv | None = None, n_transitions: int = 20_000, **kwargs
+    loss: str, env: RingEnv | None = None, n_transitions: int = 20_000, steps: tuple[int, int] = (2_000, 1_500), **kwargs
 ) -> tuple[ContrastiveRL, RingEnv]:
+    """
+    :param steps: Gradient steps at the learning rate 1e-3, then at 1e-4. Binary NCE needs the default (measured
+        at (1_500, 1_000): mean error 0.68); the other objectives are well inside the bounds at (1_000, 750), over
+        seeds 0-2: mean error <= 0.08 (bound 0.15), worst cell <= 0.25 (bound 0.5).
+    """
     env = RingEnv() if env is None else env
     model = ContrastiveRL(
         "MultiInputPolicy",
@@ -58,9 +64,9 @@ def train_critic(
         **kwargs,
     )
     model.learn(n_transitions)
-    model.train(gradient_steps=2_000, batch_size=BATCH)
+    model.train(gradient_steps=steps[0], batch_size=BATCH)
     model.lr_schedule = ConstantSchedule(1e-4)  # anneal, so that the critic settles at the optimum
-    model.train(gradient_steps=1_500, batch_size=BATCH)
+    model.train(gradient_steps=steps[1], batch_size=BATCH)
     return model, env
 
 
@@ -74,7 +80,7 @@ def test_nce_critic_recovers_occupancy_ratio():
 
 @pytest.mark.slow
 def test_cpc_critic_recovers_occupancy_ratio_up_to_row_constant():
-    model, env = train_critic("cpc")
+    model, env = train_critic("cpc", steps=SHORT)
     logits, truth = learned_logits(model, env.n_states), true_log_ratio(env)
     centred = np.abs((logits - logits.mean(-1, keepdims=True)) - (truth - truth.mean(-1, keepdims=True)))
     assert centred.mean() < MEAN_TOL and centred.max() < MAX_TOL, np.round(centred, 2)
@@ -86,7 +92,7 @@ def test_cpc_critic_recovers_occupancy_ratio_up_to_row_constant():
 @pytest.mark.slow
 def test_backward_cpc_critic_recovers_occupancy_ratio_up_to_goal_constant():
     # Softmax over state-actions: f* = log p(s, a | g) / p(s, a) + c(g) = log ratio + c(g).
-    model, env = train_critic("cpc_backward")
+    model, env = train_critic("cpc_backward", steps=SHORT)
     logits, truth = learned_logits(model, env.n_states), true_log_ratio(env)
     centred = np.abs((logits - logits.mean((0, 1), keepdims=True)) - (truth - truth.mean((0, 1), keepdims=True)))
     assert centred.mean() < MEAN_TOL and centred.max() < MAX_TOL, np.round(centred, 2)
@@ -100,7 +106,7 @@ def test_td_critics_recover_occupancy_ratio(loss):
     maximum-entropy, symmetric policy, so that it moves either way with probability 1/2 like the data. One
     positive and one random goal per row, equally weighted at the optimum: exp f* = ratio, with no shift.
     """
-    model, env = train_critic(loss, ent_coef=100.0)
+    model, env = train_critic(loss, steps=SHORT, ent_coef=100.0)
     error = np.abs(learned_logits(model, env.n_states) - true_log_ratio(env))
     assert error.mean() < MEAN_TOL and error.max() < MAX_TOL, np.round(error, 2)
 
