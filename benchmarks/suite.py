@@ -237,7 +237,7 @@ SUITES = {
             "sb3_contrastive/SawyerPushStateGoal-v0": Task(2_000_000, 10_000, max_minutes=30, agents=("contrastive_rl",)),
             "sb3_contrastive/SawyerBinStateGoal-v0": Task(2_000_000, 10_000, max_minutes=40, agents=("contrastive_rl",)),
         },
-        agents=["contrastive_rl", "sac_her"],
+        agents=["contrastive_rl", "sac_her", "td3_her"],
         seeds=[0, 1],
     ),
     # FetchPush at the full budget (60 minutes a run, two side by side): ContrastiveRL's shipped entry
