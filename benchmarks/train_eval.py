@@ -2,13 +2,17 @@
 Train one agent on one goal env with its rl-zoo hyperparameters (plus overrides), evaluate, save, plot.
 
     python -m benchmarks.train_eval --env FetchPush-v4 [--algo contrastive_rl] [--seed 0] [--steps N] \
-        [--set loss='"cpc"' n_envs=4] [--max-minutes M] [--checkpoint-freq N] [--out DIR]
-    python -m benchmarks.train_eval --resume DIR   # a killed run goes on from its last checkpoint
+        [--set loss='"cpc"' n_envs=4] [--max-minutes M] [--checkpoint-freq N] [--session-minutes M] [--out DIR]
+    python -m benchmarks.train_eval --resume DIR [--session-minutes M]   # goes on from the last checkpoint
+
+``--max-minutes`` is the training budget of the whole run; ``--session-minutes`` stops this process after M
+minutes of training with a checkpoint, so that a run longer than a working period goes on with ``--resume``.
 
 ``--algo`` is ``contrastive_rl`` (``zoo_hyperparams/contrastive_rl.yml``), ``sac_her`` or ``td3_her``
 (``benchmarks/baselines/``). Writes SB3's ``progress.csv`` and tensorboard events, ``model.zip``,
 ``evaluations.npz``, ``curve.png`` (deterministic success over training) and ``summary.json`` (with the
-command and the machine) into ``--out`` (default ``benchmarks/results/<env>/seed_<seed>``).
+command, and the machine and load of each working period) into ``--out`` (default
+``benchmarks/results/<env>/seed_<seed>``).
 """
 
 import argparse
@@ -39,7 +43,7 @@ from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, evaluate_strings, load_
 from sb3_contrastive.common.analysis import transfer_representations
 from sb3_contrastive.common.callbacks import WallClockBudget
 from sb3_contrastive.common.checkpoints import ResumableCheckpoint, latest_checkpoint, load_checkpoint
-from sb3_contrastive.common.evaluation import GoalEvalCallback, evaluate_success
+from sb3_contrastive.common.evaluation import GoalDistanceInfo, GoalEvalCallback, evaluate_success
 
 gym.register_envs(gymnasium_robotics)
 RUN_FILE = "run.json"  # the command line of a run, which --resume repeats
@@ -72,16 +76,19 @@ def make_envs(
     :param n_envs: Number of training envs (rl-zoo's ``n_envs``); evaluation uses one
     :param vec_env_class: ``"dummy"`` (one process) or ``"subproc"`` (one process per training env)
     :param env_wrapper: rl-zoo's ``env_wrapper`` (see ``make_wrapper``), applied to every env
-    :return: The training env and the evaluation env (its normalisation frozen, synced from training)
+    :return: The training env and the evaluation env (its normalisation frozen, synced from training; it
+        reports the final distance to the goal through ``GoalDistanceInfo``)
     """
     if vec_env_class not in VEC_ENV_CLASSES:
         raise ValueError(f"Unknown vec_env_class {vec_env_class!r}: choose one of {sorted(VEC_ENV_CLASSES)}.")
-    kwargs = dict(wrapper_class=make_wrapper(env_wrapper), monitor_kwargs={"info_keywords": ("is_success",)})
+    wrap = make_wrapper(env_wrapper)
+    kwargs = dict(wrapper_class=wrap, monitor_kwargs={"info_keywords": ("is_success",)})
     # Forked workers inherit the registered ids (sb3_contrastive's and gymnasium-robotics').
     vec_env_kwargs = {"start_method": "fork"} if vec_env_class == "subproc" else None
     env = make_vec_env(
         env_id, n_envs, seed, vec_env_cls=VEC_ENV_CLASSES[vec_env_class], vec_env_kwargs=vec_env_kwargs, **kwargs
     )  # type: ignore[arg-type]
+    kwargs["wrapper_class"] = lambda e: GoalDistanceInfo(wrap(e) if wrap else e)
     eval_env = make_vec_env(env_id, 1, seed + 1000, vec_env_cls=DummyVecEnv, **kwargs)  # type: ignore[arg-type]
     if normalize:
         kwargs = {"gamma": gamma, **(normalize if isinstance(normalize, dict) else {})}
@@ -103,6 +110,7 @@ def train_eval(
     max_minutes: float | None = None,
     checkpoint_freq: int | None = None,
     resume: bool = False,
+    session_minutes: float | None = None,
 ) -> dict[str, Any]:
     """
     :param env_id: Env with an entry in the algorithm's hyperparameter file
@@ -117,6 +125,8 @@ def train_eval(
     :param max_minutes: Wall-clock budget of training: it stops there if ``steps`` are not reached first
     :param checkpoint_freq: Env steps between two resumable checkpoints in ``out/checkpoints`` (None: none)
     :param resume: Continue from the last checkpoint in ``out/checkpoints``, if there is one
+    :param session_minutes: Wall-clock budget of training in this process; the run stays resumable
+        (with ``checkpoint_freq``, the end is checkpointed)
     :return: The summary also written to ``summary.json``
     """
     algorithm_class = ALGORITHMS[algo][0]
@@ -140,20 +150,30 @@ def train_eval(
         if init_from is not None:
             transfer_representations(model, init_from)
         model.set_logger(configure(str(out), ["csv", "tensorboard"]))
-        seconds_before = 0.0
+        seconds_before, periods = 0.0, []
     else:
         model, state = load_checkpoint(algorithm_class, checkpoint, env, device="cpu")
         callback.restore(state["evaluations"])
-        seconds_before = state["evaluations"]["seconds_now"][0]
+        seconds_before, periods = state["evaluations"]["seconds_now"][0], state.get("periods", [])
         # A log folder of its own: SB3's CSV logger would truncate the first part's progress.csv.
         model.set_logger(configure(str(out / f"resumed_at_{model.num_timesteps}"), ["csv", "tensorboard"]))
         print(f"Resuming {out} from {checkpoint} at {model.num_timesteps} env steps")
     callbacks: list[BaseCallback] = [callback]
-    if max_minutes:
-        callbacks.append(WallClockBudget(max(60 * max_minutes - seconds_before, 1e-3), verbose=1))
+    budgets = [60 * max_minutes - seconds_before] if max_minutes else []
+    budgets += [60 * session_minutes] if session_minutes else []
+    if budgets:
+        callbacks.append(WallClockBudget(max(min(budgets), 1e-3), verbose=1))
+    # This working period: when it started, from which env step, and the machine and its load (at its end).
+    period = {"started": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "from_step": model.num_timesteps, "machine": machine()}
+
+    def run_state() -> dict[str, Any]:
+        load = [round(x, 2) for x in os.getloadavg()]
+        now = {**period, "to_step": model.num_timesteps, "load_1_5_15_min": load}
+        return {"evaluations": callback.history(), "periods": [*periods, now]}
+
     checkpointer = None
     if checkpoint_freq:
-        checkpointer = ResumableCheckpoint(checkpoint_freq, out / "checkpoints", lambda: {"evaluations": callback.history()})
+        checkpointer = ResumableCheckpoint(checkpoint_freq, out / "checkpoints", run_state)
         callbacks.append(checkpointer)
 
     start = time.perf_counter()
@@ -185,15 +205,19 @@ def train_eval(
         "curve_train_seconds": [round(seconds, 1) for seconds in callback.train_seconds_history],
         "curve_success_any": callback.success_any_history,
         "curve_success_final": [float(np.mean(s)) for s in callback.evaluations_successes],
+        "curve_time_at_goal": callback.time_at_goal_history,
+        "curve_final_distance": callback.final_distance_history,
         **final,
         "command": shlex.join(["python", "-m", "benchmarks.train_eval", *sys.argv[1:]]),
         "machine": machine(),
+        "periods": run_state()["periods"],
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
 
     fig, ax = plt.subplots(figsize=(5, 3.2))
     ax.plot(summary["curve_timesteps"], summary["curve_success_any"], marker="o", label="any step")
     ax.plot(summary["curve_timesteps"], summary["curve_success_final"], marker="s", label="final step")
+    ax.plot(summary["curve_timesteps"], summary["curve_time_at_goal"], marker="^", label="time at goal")
     ax.set(
         xlabel="env steps",
         ylabel="success rate",
@@ -240,16 +264,21 @@ def main(env_id: str | None = None, results_name: str | None = None, description
     parser.add_argument("--init-from", type=Path, default=None, help="a ContrastiveRL zip: initialise phi and psi from it")
     parser.add_argument("--max-minutes", type=float, default=None, help="wall-clock budget of training")
     parser.add_argument("--checkpoint-freq", type=int, default=None, help="env steps between resumable checkpoints")
-    parser.add_argument("--resume", type=Path, default=None, metavar="DIR", help="continue the killed run of folder DIR")
+    parser.add_argument("--resume", type=Path, default=None, metavar="DIR", help="continue the run of folder DIR")
+    parser.add_argument(
+        "--session-minutes", type=float, default=None, help="training minutes of this process (with --resume: this one)"
+    )
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
     if args.resume is not None:
         run_file = args.resume / RUN_FILE
         if not run_file.exists():
             raise SystemExit(f"{args.resume} holds no {RUN_FILE}: --resume takes the --out folder of a train_eval run.")
+        session_minutes = args.session_minutes
         sys.argv = [sys.argv[0], *json.loads(run_file.read_text())["argv"]]
         args = parser.parse_args()
         args.out, resume = args.out or args.resume, True
+        args.session_minutes = session_minutes or args.session_minutes
     elif args.env is None:
         parser.error("--env is required (or --resume DIR)")
     else:
@@ -270,6 +299,7 @@ def main(env_id: str | None = None, results_name: str | None = None, description
         args.max_minutes,
         args.checkpoint_freq,
         resume,
+        args.session_minutes,
     )
     print(
         f"{args.env}: success {summary['success_final']:.2f} (final step), {summary['success_any']:.2f} (any step) over "

@@ -49,22 +49,28 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path):
     state = json.loads((checkpoint / "state.json").read_text())
     assert state["num_timesteps"] >= CHECKPOINT_FREQ and state["evaluations"]["timesteps"]
 
-    result = subprocess.run(
-        [sys.executable, "-m", "benchmarks.train_eval", "--resume", str(out)],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
-    assert "Resuming" in result.stdout
-    summary = json.loads((out / "summary.json").read_text())
+    def resume(*session: str) -> dict:
+        command = [sys.executable, "-m", "benchmarks.train_eval", "--resume", str(out), *session]
+        result = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True)
+        assert result.returncode == 0, result.stderr[-3000:]
+        assert "Resuming" in result.stdout
+        return json.loads((out / "summary.json").read_text())
+
+    # A working period that ends before the budget, checkpointed where it stopped, then one that finishes.
+    first = resume("--session-minutes", "0.02")
+    assert state["num_timesteps"] < first["steps"] < STEPS
+    assert int(latest_checkpoint(out / "checkpoints").name.split("_")[1]) == first["steps"]
+    summary = resume()
+    assert [p["from_step"] for p in summary["periods"]] == [0, state["num_timesteps"], first["steps"]]
+    assert summary["periods"][-1]["to_step"] == summary["steps"] and "cores" in summary["periods"][0]["machine"]
     # Collection goes in rollouts of train_freq (16) steps of each of the 3 envs.
     assert STEPS <= summary["steps"] < STEPS + 16 * 3, "the step count went on from the checkpoint to the budget"
     timesteps = summary["curve_timesteps"]
     assert timesteps[: len(state["evaluations"]["timesteps"])] == state["evaluations"]["timesteps"], "the curve goes on"
     assert timesteps == sorted(timesteps) and timesteps[-1] > state["num_timesteps"]
-    assert len(summary["curve_train_seconds"]) == len(timesteps)
+    assert len(summary["curve_train_seconds"]) == len(summary["curve_time_at_goal"]) == len(timesteps)
+    # Every evaluation, before and after each resume, on one grid: every 166 steps of the 3 envs.
+    assert all(t % (500 // 3 * 3) == 0 for t in timesteps), timesteps
 
     after = load_from_pkl(latest_checkpoint(out / "checkpoints") / "replay_buffer.pkl")
     for env_idx in range(3):
