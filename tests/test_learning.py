@@ -13,10 +13,14 @@ pytestmark = pytest.mark.slow
 ENV_ID = "sb3_contrastive/PointReach-v0"
 # Env steps per objective: ~1,500 past where seed 0's success, evaluated every 512 steps, stays at 0.82 or more
 # from (cpc_backward 1.5k, cpc_symmetric 2k, nce+c_learning 3k, nce 3.5k); C-learning reaches 0.72 only at 5k and
-# forward CPC 0.62 at 5.6k, so they keep 6k.
+# forward CPC 0.62 at 5.6k, so they keep 6k. TD InfoNCE at gamma 0.9 (seed 0, every 1,000 steps): 0.56 at 4k, 0.74
+# at 5k, 0.80 at 6k, 0.96 at 8k; at 0.99 it is still at 0.14 at 6k (0.82 at 10k).
 STEPS = {
     "nce": 5_000, "cpc": 6_000, "cpc_backward": 3_000, "cpc_symmetric": 3_500, "nce+c_learning": 4_500, "c_learning": 6_000,
+    "td_infonce": 6_500,
 }  # fmt: skip
+# The objectives that propagate values by TD alone.
+TD_ONLY = ("c_learning", "td_infonce")
 
 
 def seeded_env(seed: int) -> gym.Env:
@@ -33,8 +37,8 @@ def test_learns_point_reach(loss):
         make_vec_env(ENV_ID, n_envs=1, seed=0),
         loss=loss,
         # C-learning alone propagates values by TD only: at gamma 0.99 it needs ~15k steps here (0.70 then),
-        # at 0.9 it is as fast as the others.
-        gamma=0.9 if loss == "c_learning" else 0.99,
+        # at 0.9 it is as fast as the others; TD InfoNCE likewise (STEPS).
+        gamma=0.9 if loss in TD_ONLY else 0.99,
         learning_starts=1_000,
         batch_size=128,
         ent_coef="auto",

@@ -16,33 +16,41 @@ MEAN_TOL, MAX_TOL = 0.15, 0.5
 SHORT = (1_000, 750)  # enough gradient steps for every objective but binary NCE (see train_critic)
 
 
-def true_log_ratio(env: RingEnv, goal_marginal: np.ndarray | None = None) -> np.ndarray:
+def true_log_ratio(env: RingEnv, goal_marginal: np.ndarray | None = None, gamma: float = GAMMA) -> np.ndarray:
     """
     ``log p(s_t+ = g | s, a) / p(g)`` for the uniform random policy, indexed ``[direction, s, g]``
     with the strictly-future occupancy ``(1 - gamma) sum_k gamma^(k-1) p(s_{t+k} = g | s, a)``.
 
     :param goal_marginal: ``p(g)``; the default, uniform, is that of a uniform start on a doubly stochastic chain
+    :param gamma: Discount factor
     """
     plus, minus = env.transition_matrix(+1), env.transition_matrix(-1)
-    future = (1 - GAMMA) * np.linalg.inv(np.eye(env.n_states) - GAMMA * (plus + minus) / 2)
+    future = (1 - gamma) * np.linalg.inv(np.eye(env.n_states) - gamma * (plus + minus) / 2)
     occupancy = np.stack([plus @ future, minus @ future])
     marginal = np.full(env.n_states, 1 / env.n_states) if goal_marginal is None else goal_marginal
     return np.log(occupancy / marginal)
 
 
-def learned_logits(model: ContrastiveRL, n_states: int) -> np.ndarray:
+def learned_logits(model: ContrastiveRL, n_states: int, condition: int = 0) -> np.ndarray:
+    """:param condition: The state whose one-hot goal conditions a goal-conditioned ``phi`` (TD InfoNCE's)"""
     eye = th.eye(n_states)
     out = np.zeros((2, n_states, n_states))
     with th.no_grad():
         for index, action in enumerate((0.5, -0.5)):
-            phi = model.critic.phi({"observation": eye}, th.full((n_states, 1), action))
+            inputs = {"observation": eye, "desired_goal": eye[[condition] * n_states]}
+            phi = model.critic.phi(inputs, th.full((n_states, 1), action))
             psi = model.critic.psi({"desired_goal": eye})
             out[index] = model.critic.logits(phi, psi).mean(0).numpy()
     return out
 
 
 def train_critic(
-    loss: str, env: RingEnv | None = None, n_transitions: int = 20_000, steps: tuple[int, int] = (2_000, 1_500), **kwargs
+    loss: str,
+    env: RingEnv | None = None,
+    n_transitions: int = 20_000,
+    steps: tuple[int, int] = (2_000, 1_500),
+    gamma: float = GAMMA,
+    **kwargs,
 ) -> tuple[ContrastiveRL, RingEnv]:
     """
     :param steps: Gradient steps at the learning rate 1e-3, then at 1e-4. Binary NCE needs the default (measured
@@ -54,14 +62,13 @@ def train_critic(
         "MultiInputPolicy",
         TimeLimit(env, max_episode_steps=100),
         learning_rate=1e-3,
-        gamma=GAMMA,
+        gamma=gamma,
         batch_size=BATCH,
         learning_starts=10**9,  # every action uniform: the fixed behaviour policy whose occupancy we know
         loss=loss,
-        policy_kwargs=dict(net_arch=[64, 64], repr_dim=16),
         seed=0,
         device="cpu",
-        **kwargs,
+        **{"policy_kwargs": dict(net_arch=[64, 64], repr_dim=16), **kwargs},
     )
     model.learn(n_transitions)
     model.train(gradient_steps=steps[0], batch_size=BATCH)
@@ -109,6 +116,27 @@ def test_td_critics_recover_occupancy_ratio(loss):
     model, env = train_critic(loss, steps=SHORT, ent_coef=100.0)
     error = np.abs(learned_logits(model, env.n_states) - true_log_ratio(env))
     assert error.mean() < MEAN_TOL and error.max() < MAX_TOL, np.round(error, 2)
+
+
+@pytest.mark.slow
+def test_td_infonce_critic_recovers_occupancy_ratio_up_to_row_constant():
+    """
+    TD InfoNCE bootstraps the future from the next state (a' ~ pi(s', g), the symmetric policy as above) and,
+    like forward InfoNCE with no regulariser, leaves a free constant per row: f* = log ratio + c(s, a, g). Its
+    phi reads a goal, which the random policy ignores, so every conditioning goal gets the same ratio. At
+    gamma 0.8, so that the next-state and bootstrapped terms weigh differently (at 0.5 they weigh the same).
+    """
+    gamma = 0.8
+    model, env = train_critic("td_infonce", steps=SHORT, ent_coef=100.0, gamma=gamma)
+    assert model.policy.goal_conditioned_critic and model.policy.n_critics == 2
+    truth = true_log_ratio(env, gamma=gamma)
+    # The bounds tell this discount's ratio from the one of the weights swapped (an effective discount of 0.2).
+    other = true_log_ratio(env, gamma=1 - gamma)
+    assert np.abs((other - other.mean(-1, keepdims=True)) - (truth - truth.mean(-1, keepdims=True))).mean() > MEAN_TOL
+    for condition in range(env.n_states):
+        logits = learned_logits(model, env.n_states, condition)
+        centred = np.abs((logits - logits.mean(-1, keepdims=True)) - (truth - truth.mean(-1, keepdims=True)))
+        assert centred.mean() < MEAN_TOL and centred.max() < MAX_TOL, (condition, np.round(centred, 2))
 
 
 @pytest.mark.slow

@@ -79,23 +79,18 @@ def test_doubled_actor_batch_holds_own_then_random_goals():
         "MultiInputPolicy", make_point_env(), seed=0, double_actor_batch=True, random_goal_fraction=0.25, **FAST
     )
     batch = 8
-    states = {"observation": th.arange(batch * 2, dtype=th.float32).reshape(batch, 2)}
-    features, goals = th.randn(batch, 5), th.randn(batch, 2)
-    psi = th.randn(1, batch, 4)
-    random_goals, random_psi = goals.roll(1, dims=0), psi.roll(1, dims=1)
-    actor_states, actor_features, actor_goals, actor_psi, weights = model._actor_batch(
-        states, features, goals, psi, random_goals, random_psi
-    )
-    assert actor_states["observation"].shape == (2 * batch, 2) and actor_features.shape == (2 * batch, 5)
-    assert th.equal(actor_states["observation"], th.cat([states["observation"]] * 2))
-    assert th.equal(actor_goals[:batch], goals), "first half: each row's own future goal"
-    assert th.equal(actor_goals[batch:], goals.roll(1, dims=0)), "second half: the previous row's goal"
-    assert th.equal(actor_psi, th.cat([psi, random_psi], dim=1))
+    goals = th.randn(batch, 2)
+    random_goals = goals.roll(1, dims=0)  # what the critic's TD terms and a goal-conditioned phi read
+    rows, goal_index, weights = model._actor_batch(batch, goals.device)
+    assert th.equal(rows, th.cat([th.arange(batch)] * 2)), "every state twice"
+    assert th.equal(goals[goal_index[:batch]], goals), "first half: each row's own future goal"
+    assert th.equal(goals[goal_index[batch:]], random_goals), "second half: the previous row's goal"
     assert th.equal(weights, th.tensor([0.75] * batch + [0.25] * batch))
 
     model.double_actor_batch = False  # one goal per row, random with probability random_goal_fraction
-    actor_states, _, actor_goals, _, weights = model._actor_batch(states, features, goals, psi, random_goals, random_psi)
-    assert actor_states["observation"].shape == (batch, 2) and th.equal(weights, th.ones(batch))
+    rows, goal_index, weights = model._actor_batch(batch, goals.device)
+    assert th.equal(rows, th.arange(batch)) and th.equal(weights, th.ones(batch))
+    actor_goals = goals[goal_index]
     own = (actor_goals == goals).all(1)
     assert (own | (actor_goals == random_goals).all(1)).all()
 
@@ -162,3 +157,48 @@ def test_paper_settings_by_name_build_what_they_say(preset):
     assert model.double_actor_batch == settings["double_actor_batch"]
     expected_init = settings.get("policy_kwargs", {}).get("weight_init", "torch")
     assert model.policy.weight_init == expected_init and model.policy.actor.std_parameterization == "softplus"
+
+
+def test_later_recipes_by_name_build_what_their_code_does(tmp_path):
+    from sb3_contrastive.crl import JAXGCRL, STABLE_CRL
+
+    jaxgcrl = ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, **JAXGCRL})
+    assert (jaxgcrl.loss, jaxgcrl.logsumexp_coef, jaxgcrl.random_goal_fraction) == ("cpc", 0.1, 0.0)
+    assert jaxgcrl.target_entropy == -0.5 * 2 and jaxgcrl.log_ent_coef is not None, "alpha learned towards -0.5 dim(a)"
+    assert jaxgcrl.policy.energy == "l2"
+    assert any(isinstance(layer, th.nn.SiLU) for layer in jaxgcrl.critic.phi_heads.modules())
+
+    stable = ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, **STABLE_CRL})
+    assert stable.policy.n_critics == 2 and stable.policy.repr_dim == 16
+    for head in (*stable.critic.phi_heads, *stable.critic.psi_heads):
+        linears = [layer for layer in head if isinstance(layer, th.nn.Linear)]
+        assert [layer.out_features for layer in linears] == [1024] * 4 + [16]
+        assert linears[-1].weight.abs().max() <= 1e-12 and not linears[-1].bias.any(), "the output layer starts near 0"
+        assert linears[0].weight.abs().max() > 1e-3, "the hidden layers keep their initialisation"
+        assert sum(isinstance(layer, th.nn.LayerNorm) for layer in head) == 4
+    # A fresh critic's logits are ~0 for every pair: the classifier starts at 1/2 everywhere.
+    obs = {key: th.as_tensor(value)[None] for key, value in make_point_env().reset(seed=0)[0].items()}
+    assert stable.critic(obs, th.zeros(1, 2), obs).abs().max() < 1e-12
+
+    stable.save(tmp_path / "stable")
+    loaded = ContrastiveRL.load(tmp_path / "stable")
+    assert loaded.policy.final_layer_init == 1e-12 and loaded.policy.layer_norm
+    with pytest.raises(ValueError, match="target_entropy"):
+        ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, "ent_coef": "auto", "target_entropy": "half"})
+
+
+def test_td_infonce_reads_the_goal_in_phi_and_its_zip_keeps_that(tmp_path):
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, "loss": "td_infonce"})
+    assert model.policy.goal_conditioned_critic and model.critic_target is not None
+    assert set(model.critic.observation_space.spaces) == {"observation", "desired_goal"}
+    obs = {key: th.as_tensor(value)[None] for key, value in make_point_env().reset(seed=0)[0].items()}
+    other = {**obs, "desired_goal": -obs["desired_goal"]}
+    actions = th.zeros(1, 2)
+    assert not th.allclose(model.critic.phi(obs, actions), model.critic.phi(other, actions)), "phi reads the goal"
+    model.learn(300)
+    model.save(tmp_path / "td")
+    loaded = ContrastiveRL.load(tmp_path / "td")
+    assert loaded.policy.goal_conditioned_critic
+    th.testing.assert_close(loaded.critic.phi(obs, actions), model.critic.phi(obs, actions))
+    with pytest.raises(ValueError, match="td_infonce"):
+        ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, "policy_kwargs": {"goal_conditioned_critic": True}})

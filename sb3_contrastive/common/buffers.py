@@ -19,12 +19,14 @@ class GoalReplayBufferSamples(NamedTuple):
     :param actions: ``a_t``, scaled to [-1, 1]
     :param goals: the achieved goal of a strictly-future state ``s_{t+k}`` of the same episode
     :param next_observations: the observation keys of ``s_{t+1}``, when requested (TD objectives)
+    :param next_goals: the achieved goal of ``s_{t+1}``, normalised as ``goals`` are, with ``next_observations``
     """
 
     observations: dict[str, th.Tensor]
     actions: th.Tensor
     goals: th.Tensor
     next_observations: dict[str, th.Tensor] | None = None
+    next_goals: th.Tensor | None = None
 
 
 class EpisodicGoalBuffer(BaseBuffer):
@@ -420,21 +422,26 @@ class EpisodicGoalBuffer(BaseBuffer):
         :param next_state_fraction: Fraction of goals taken from the next state rather than from the
             geometric future (1.0 for C-learning, ``(1 - gamma) / (2 - gamma)`` for NCE + C-learning)
         :param next_observations: Whether to also return ``s_{t+1}`` (the row after ``s_t``: no copy is stored)
+            and its achieved goal
         :return: The batch, as tensors on the buffer's device
         """
         rows, env_indices = self._sample_transitions(batch_size)
         goal_rows = (rows + self.sample_future_offsets(rows, env_indices, next_state_fraction)) % self.buffer_size
-        goals = self.get_observations(self.achieved_goal_key, goal_rows, env_indices)
-        if env is not None and env.norm_obs:
-            goals = _normalize(env, self.desired_goal_key, goals)
+        next_rows = (rows + 1) % self.buffer_size
         return GoalReplayBufferSamples(
             observations=self._observations_at(rows, env_indices, env),
             actions=self._to_torch(self.actions[rows, env_indices]),
-            goals=self._to_torch(goals),
-            next_observations=self._observations_at((rows + 1) % self.buffer_size, env_indices, env)
-            if next_observations
-            else None,
+            goals=self._goals_at(goal_rows, env_indices, env),
+            next_observations=self._observations_at(next_rows, env_indices, env) if next_observations else None,
+            next_goals=self._goals_at(next_rows, env_indices, env) if next_observations else None,
         )
+
+    def _goals_at(self, rows: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None) -> th.Tensor:
+        """:return: the achieved goals of these rows, normalised (if ``env`` is) as the commanded goals are"""
+        goals = self.get_observations(self.achieved_goal_key, rows, env_indices)
+        if env is not None and env.norm_obs:
+            goals = _normalize(env, self.desired_goal_key, goals)
+        return self._to_torch(goals)
 
     def _observations_at(self, rows: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None) -> dict[str, th.Tensor]:
         observations = {key: self.get_observations(key, rows, env_indices) for key in self.observation_keys}

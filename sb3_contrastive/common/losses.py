@@ -92,3 +92,32 @@ def c_learning_loss(
     if add_mc:
         return ((2 - gamma) * positive + td_positive + 2 * negative).mean()
     return ((1 - gamma) * positive + td_positive + negative).mean()
+
+
+def td_infonce_loss(
+    next_logits: th.Tensor, random_logits: th.Tensor, target_logits: th.Tensor, gamma: float
+) -> th.Tensor:
+    """
+    TD InfoNCE (Zheng, Salakhutdinov and Eysenbach, ICLR 2024; its code's ``td_infonce/learning.py``): the
+    forward InfoNCE of Monte Carlo contrastive RL with its positives split as the occupancy's Bellman
+    equation splits them, ``p(s_t+ | s, a) = (1 - gamma) p(s_t+1 | s, a) + gamma E[p(s_t+ | s', a')]``:
+
+    ``(1 - gamma) CE(next_logits, I) + gamma CE(random_logits, softmax(target_logits))``, both softmaxes over
+    each row's columns. The soft labels are the target critic's softmax at ``(s', a' ~ pi(s', g))`` over the
+    same random goals, so the goals of other rows are bootstrapped instead of sampled from the future.
+    The optimum is ``f* = log p(s_t+ = g | s, a) / p(g) + c(s, a)``, as for forward InfoNCE.
+
+    :param next_logits: ``(n_critics, B, B)`` logits of each row against the next states of all rows
+        (the diagonal holds each row's own next state)
+    :param random_logits: ``(n_critics, B, B)`` logits of each row against the batch's random goals
+    :param target_logits: ``(B, B)`` target-critic logits at each row's next state and next action against the
+        same random goals (the minimum over critics)
+    :param gamma: Discount factor
+    :return: The mean loss over critics and rows
+    """
+    n_critics, batch_size, _ = next_logits.shape
+    labels = th.arange(batch_size, device=next_logits.device).repeat(n_critics)
+    positive = F.cross_entropy(next_logits.reshape(n_critics * batch_size, batch_size), labels)
+    soft_labels = th.softmax(target_logits.detach(), dim=-1).repeat(n_critics, 1)
+    bootstrapped = F.cross_entropy(random_logits.reshape(n_critics * batch_size, batch_size), soft_labels)
+    return (1 - gamma) * positive + gamma * bootstrapped

@@ -2,11 +2,13 @@
 
 import io
 import pathlib
+import re
 import time
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
+import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.base_class import maybe_make_env
 from stable_baselines3.common.callbacks import BaseCallback
@@ -15,19 +17,29 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import configure_logger, polyak_update
+from torch import nn
 
 from sb3_contrastive.common.buffers import EpisodicGoalBuffer, GoalReplayBufferSamples
 from sb3_contrastive.common.callbacks import GradientStepProgressBar
 from sb3_contrastive.common.datasets import DatasetSource, check_episode, load_episodes
-from sb3_contrastive.common.losses import INFONCE_DIRECTIONS, c_learning_loss, c_learning_weights, infonce_loss, nce_loss
+from sb3_contrastive.common.losses import (
+    INFONCE_DIRECTIONS,
+    c_learning_loss,
+    c_learning_weights,
+    infonce_loss,
+    nce_loss,
+    td_infonce_loss,
+)
 from sb3_contrastive.common.random_state import get_random_state, set_random_state
 from sb3_contrastive.common.spaces import check_goal_env_spaces
 from sb3_contrastive.crl.policies import ContrastivePolicy, MultiInputPolicy
 
 SelfContrastiveRL = TypeVar("SelfContrastiveRL", bound="ContrastiveRL")
 
-# The TD objectives (appendix D): they read the next state and bootstrap from a target critic.
-TD_LOSSES = ("nce+c_learning", "c_learning")
+# The TD objectives: C-learning's (appendix D) and TD InfoNCE (Zheng et al., ICLR 2024). They read the next
+# state and bootstrap from a target critic.
+C_LEARNING_LOSSES = ("nce+c_learning", "c_learning")
+TD_LOSSES = (*C_LEARNING_LOSSES, "td_infonce")
 CRITIC_LOSSES = ("nce", *INFONCE_DIRECTIONS, *TD_LOSSES)
 # Policy options that ContrastiveRL sets unless policy_kwargs does (benchmarks/RESULTS.md, "ablations"): the
 # paper code's softplus std (as good as the clamp on the fast tasks, and its gradient never dies). Passed here,
@@ -44,6 +56,28 @@ PAPER_CODE: dict[str, Any] = {
     "double_actor_batch": True,
     "ent_coef": 0.0,
     "policy_kwargs": {"actor_std": "softplus", "weight_init": "reference"},
+}
+# Later recipes of the same line of work, as their code sets them:
+# - JaxGCRL's contrastive RL (Bortkiewicz et al. 2024, jaxgcrl/agents/crl/): forward InfoNCE with a logsumexp
+#   penalty of 0.1, the energy -||phi - psi|| (its "norm"; "l2" here), swish (SiLU) towers, the actor on each
+#   row's own future goal, and alpha learned towards -0.5 dim(a) from 1. Its default init (variance scaling
+#   1/3, fan-in, uniform) is PyTorch's.
+# - Stabilizing contrastive RL (Zheng et al. 2023, stable_contrastive_rl's train_eval_stable_contrastive_rl.py):
+#   layer norm, the towers' output layers initialised at +-1e-12, 16-d representations, twin critics, 4 hidden
+#   layers of 1024, and the actor on each row's own future goal, with the paper's binary NCE. Its code also
+#   adds behaviour cloning (0.05) and image crops for its offline data; neither is part of this preset.
+JAXGCRL: dict[str, Any] = {
+    "loss": "cpc",
+    "logsumexp_coef": 0.1,
+    "ent_coef": "auto",
+    "target_entropy": "auto_0.5",
+    "random_goal_fraction": 0.0,
+    "policy_kwargs": {"energy": "l2", "activation_fn": nn.SiLU},
+}
+STABLE_CRL: dict[str, Any] = {
+    "loss": "nce",
+    "random_goal_fraction": 0.0,
+    "policy_kwargs": {"layer_norm": True, "final_layer_init": 1e-12, "repr_dim": 16, "n_critics": 2, "net_arch": [1024] * 4},
 }
 
 
@@ -72,13 +106,16 @@ class ContrastiveRL(OffPolicyAlgorithm):
     :param loss: Critic objective: ``"nce"`` (binary NCE, the paper's default), ``"cpc"`` (InfoNCE over
         the goals of each row, appendix C), ``"cpc_backward"`` (InfoNCE over the state-actions of each
         goal), ``"cpc_symmetric"`` (the mean of both), ``"nce+c_learning"`` (appendix D: NCE plus
-        C-learning's TD term) or ``"c_learning"`` (the TD term alone, next-state positives). The TD
-        objectives keep a Polyak target critic and default to twin critics (``n_critics=2``).
+        C-learning's TD term), ``"c_learning"`` (the TD term alone, next-state positives) or ``"td_infonce"``
+        (TD InfoNCE, Zheng et al. ICLR 2024: forward InfoNCE whose future is bootstrapped from the next state,
+        with a goal-conditioned ``phi(s, a, g)``). The TD objectives keep a Polyak target critic and default to
+        twin critics (``n_critics=2``).
     :param logsumexp_coef: Coefficient of the ``logsumexp^2`` regulariser of the InfoNCE losses
     :param tau: Polyak coefficient of the target critic of the TD objectives (0.005 in the paper)
     :param ent_coef: Entropy coefficient alpha of the actor loss: a float (0 for state-based tasks, as in
         the paper), or ``"auto"`` (``"auto_0.1"`` to start at 0.1) to learn it towards ``target_entropy``
-    :param target_entropy: Target entropy when alpha is learned (``"auto"``: ``-dim(a)``, as for image tasks)
+    :param target_entropy: Target entropy when alpha is learned: a float, ``"auto"`` (``-dim(a)``, as for image
+        tasks) or ``"auto_<k>"`` (``-k dim(a)``, e.g. ``"auto_0.5"`` as JaxGCRL)
     :param random_goal_fraction: Fraction of actor-loss goals that are random goals (the goals of other
         transitions of the batch); the rest are the transitions' own future goals. 0.5 as in the paper's code
         (its Table 2 says 1.0, which measured worse on PointReach: benchmarks/RESULTS.md, "ablations"); 0.0
@@ -203,8 +240,15 @@ class ContrastiveRL(OffPolicyAlgorithm):
         if self.relabel_epsilon is not None and self.relabel_epsilon < 0:
             raise ValueError(f"relabel_epsilon must be None (no filter) or >= 0, got {self.relabel_epsilon}.")
         if self.loss in TD_LOSSES:
-            # Saved in the model's policy_kwargs, so that loading rebuilds the same networks.
-            self.policy_kwargs = {"n_critics": 2, **self.policy_kwargs, "target_critic": True}
+            # Saved in the model's policy_kwargs, so that loading rebuilds the same networks. TD InfoNCE's critic
+            # reads the goal in phi too, as its code's does (phi(s, a, g) . psi(s_future)) unless policy_kwargs say not.
+            goal_conditioned = {"goal_conditioned_critic": True} if self.loss == "td_infonce" else {}
+            self.policy_kwargs = {"n_critics": 2, **goal_conditioned, **self.policy_kwargs, "target_critic": True}
+        elif self.policy_kwargs.get("goal_conditioned_critic"):
+            raise ValueError(
+                "goal_conditioned_critic is TD InfoNCE's critic, whose phi reads each row's random goal: use "
+                f"loss='td_infonce' with it, not {self.loss!r}."
+            )
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
         self.policy = self.policy_class(  # type: ignore[assignment]
@@ -219,8 +263,11 @@ class ContrastiveRL(OffPolicyAlgorithm):
         if self.env is not None:
             self._setup_replay_buffer()
 
-        if self.target_entropy == "auto":
-            self.target_entropy = -float(np.prod(self.action_space.shape))  # type: ignore[arg-type]
+        if isinstance(self.target_entropy, str):
+            if not re.fullmatch(r"auto(_[0-9.]+)?", self.target_entropy):
+                raise ValueError(f"target_entropy must be a float, 'auto' or 'auto_<k>' (-k dim(a)), got {self.target_entropy!r}.")
+            per_dim = float(self.target_entropy.split("_")[1]) if "_" in self.target_entropy else 1.0
+            self.target_entropy = -per_dim * float(np.prod(self.action_space.shape))  # type: ignore[arg-type]
         self.target_entropy = float(self.target_entropy)
         if isinstance(self.ent_coef, str) and self.ent_coef.startswith("auto"):
             init_value = float(self.ent_coef.split("_")[1]) if "_" in self.ent_coef else 1.0
@@ -306,36 +353,49 @@ class ContrastiveRL(OffPolicyAlgorithm):
                 if len(data.actions) < 2:
                     continue  # Nothing to contrast.
             states = self.policy.state(data.observations)
+            # Random goals: row i takes the goal of row i - 1. A goal-conditioned phi (TD InfoNCE) reads them.
+            random_goals = data.goals.roll(1, dims=0)
 
             # Critic: B x B logits, positives on the diagonal, the other rows' goals as negatives.
-            state_features = self.critic.state_features(states)
+            state_features = self.critic.state_features(self.policy.critic_input(states, random_goals))
             phi = self.critic.phi_from_features(state_features, data.actions)
             psi = self.critic.psi({self.policy.goal_key: data.goals})
-            logits = self.critic.logits(phi, psi)
-            # Random goals: row i takes the goal of row i - 1.
-            random_goals, random_psi = data.goals.roll(1, dims=0), psi.detach().roll(1, dims=1)
-            if self.loss in TD_LOSSES:
-                critic_loss, weights = self._td_loss(data, logits, random_goals)
-                td_weights.append(weights.mean())
-            elif self.loss == "nce":
-                critic_loss = nce_loss(logits)
+            if self.loss == "td_infonce":
+                critic_loss, logits = self._td_infonce_loss(data, phi, psi, random_goals)
             else:
-                critic_loss = infonce_loss(logits, self.logsumexp_coef, INFONCE_DIRECTIONS[self.loss])
+                logits = self.critic.logits(phi, psi)
+                if self.loss in C_LEARNING_LOSSES:
+                    critic_loss, weights = self._td_loss(data, logits, random_goals)
+                    td_weights.append(weights.mean())
+                elif self.loss == "nce":
+                    critic_loss = nce_loss(logits)
+                else:
+                    critic_loss = infonce_loss(logits, self.logsumexp_coef, INFONCE_DIRECTIONS[self.loss])
 
             # Actor: maximise f(s, a ~ pi(s, g), g), with g another row's goal (random) or the row's own.
-            actor_states, actor_features, actor_goals, actor_psi, weights = self._actor_batch(
-                states, state_features.detach(), data.goals, psi.detach(), random_goals, random_psi
-            )
-            actions_pi, log_prob = self.actor.action_log_prob(self.policy.actor_input(actor_states, actor_goals))
+            rows, goal_index, weights = self._actor_batch(len(data.goals), data.goals.device)
+            actor_states = {key: value[rows] for key, value in states.items()}
+            actor_goals, goal_psi = data.goals[goal_index], psi.detach()
             # The state encoder is shared with the critic pass; the actor's loss must not train it.
+            if self.policy.goal_conditioned_critic:
+                with th.no_grad():
+                    actor_features = self.critic.state_features(self.policy.critic_input(actor_states, actor_goals))
+            else:
+                actor_features = state_features.detach()[rows]
+            actions_pi, log_prob = self.actor.action_log_prob(self.policy.actor_input(actor_states, actor_goals))
             phi_pi = self.critic.phi_from_features(actor_features, actions_pi)
-            q_pi = self.critic.logits(phi_pi, actor_psi, pairwise=False).min(dim=0).values
+            if self.loss == "td_infonce":
+                # Its code's actor loss: each row's goal classified among the batch's goals, a softmax over them.
+                q_matrix = self.critic.logits(phi_pi, goal_psi).min(dim=0).values
+                q_pi = -F.cross_entropy(q_matrix, goal_index, reduction="none")
+            else:
+                q_pi = self.critic.logits(phi_pi, goal_psi[:, goal_index], pairwise=False).min(dim=0).values
 
             ent_coef = self.ent_coef_tensor if self.log_ent_coef is None else th.exp(self.log_ent_coef.detach())
             actor_loss = ent_coef * log_prob - q_pi
             if self.bc_coef > 0:
-                # The dataset's action under the same goal-conditioned distribution (the own-goal rows).
-                bc_loss = -self.actor.action_dist.log_prob(th.cat([data.actions] * (len(actor_loss) // len(data.actions))))
+                # The dataset's action under the same goal-conditioned distribution.
+                bc_loss = -self.actor.action_dist.log_prob(data.actions[rows])
                 actor_loss = self.bc_coef * bc_loss + (1 - self.bc_coef) * actor_loss
             actor_loss = (actor_loss * weights).sum() / weights.sum()
 
@@ -380,40 +440,26 @@ class ContrastiveRL(OffPolicyAlgorithm):
         self.logger.record("train/ent_coef", th.stack(ent_coefs).mean().item())
         self._record_logits(logits.detach())
 
-    def _actor_batch(
-        self,
-        states: dict[str, th.Tensor],
-        state_features: th.Tensor,
-        goals: th.Tensor,
-        psi: th.Tensor,
-        random_goals: th.Tensor,
-        random_psi: th.Tensor,
-    ) -> tuple[dict[str, th.Tensor], th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
+    def _actor_batch(self, n_rows: int, device: th.device) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """
         The rows of the actor loss: each state with its own future goal or a random one (``random_goal_fraction``),
-        or, with ``double_actor_batch``, both (own goals first).
+        or, with ``double_actor_batch``, both (own goals first). Row ``i``'s random goal is the goal of row ``i - 1``.
 
-        :return: The states, their (detached) features, the goals, their (detached) representations and the
-            weight of each row in the loss
+        :param n_rows: Rows of the batch
+        :param device: Device of the batch
+        :return: For each row of the actor loss, the index of its state in the batch, the index of its goal among
+            the batch's goals, and its weight in the loss
         """
-        n_rows = len(goals)
+        rows = th.arange(n_rows, device=device)
+        random = rows.roll(1)
         if self.double_actor_batch and 0.0 < self.random_goal_fraction < 1.0:
-            # Built on the batch's device: no host-to-device copy per gradient step.
-            fractions = th.tensor([1.0 - self.random_goal_fraction, self.random_goal_fraction], device=goals.device)
-            weights = fractions.repeat_interleave(n_rows)
-            return (
-                {key: th.cat([value, value]) for key, value in states.items()},
-                th.cat([state_features, state_features]),
-                th.cat([goals, random_goals]),
-                th.cat([psi, random_psi], dim=1),
-                weights,
-            )
-        actor_goals, actor_psi = random_goals, random_psi
+            fractions = th.tensor([1.0 - self.random_goal_fraction, self.random_goal_fraction], device=device)
+            return rows.repeat(2), th.cat([rows, random]), fractions.repeat_interleave(n_rows)
+        goal_index = random
         if self.random_goal_fraction < 1.0:
             use_random = th.rand(n_rows, device=self.device) < self.random_goal_fraction
-            actor_goals = th.where(use_random.unsqueeze(1), actor_goals, goals)
-            actor_psi = th.where(use_random.unsqueeze(1), actor_psi, psi)
-        return states, state_features, actor_goals, actor_psi, th.ones(n_rows, device=goals.device)
+            goal_index = th.where(use_random, random, rows)
+        return rows, goal_index, th.ones(n_rows, device=device)
 
     def _td_loss(
         self, data: GoalReplayBufferSamples, logits: th.Tensor, random_goals: th.Tensor
@@ -436,6 +482,27 @@ class ContrastiveRL(OffPolicyAlgorithm):
         )
         return loss, weights
 
+    def _td_infonce_loss(
+        self, data: GoalReplayBufferSamples, phi: th.Tensor, psi: th.Tensor, random_goals: th.Tensor
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """
+        TD InfoNCE's loss (``td_infonce_loss``): each row against the batch's next states and against its random
+        goals, with the target critic's softmax at ``(s', a' ~ pi(s', g))`` over those goals as the soft labels;
+        ``g`` is the row's random goal, which also conditions ``phi`` when the critic is goal-conditioned.
+
+        :return: The loss and the logits against the next states (diagonal: each row's own next state)
+        """
+        assert self.critic_target is not None and data.next_observations is not None and data.next_goals is not None
+        next_logits = self.critic.logits(phi, self.critic.psi({self.policy.goal_key: data.next_goals}))
+        random_logits = self.critic.logits(phi, psi.roll(1, dims=1))
+        with th.no_grad():
+            next_states = self.policy.state(data.next_observations)
+            next_actions, _ = self.actor.action_log_prob(self.policy.actor_input(next_states, random_goals))
+            next_phi = self.critic_target.phi(self.policy.critic_input(next_states, random_goals), next_actions)
+            next_psi = self.critic_target.psi({self.policy.goal_key: random_goals})
+            target_logits = self.critic_target.logits(next_phi, next_psi).min(dim=0).values
+        return td_infonce_loss(next_logits, random_logits, target_logits, self.gamma), next_logits
+
     def _filter_relabelled(self, data: GoalReplayBufferSamples) -> GoalReplayBufferSamples:
         """Keep the rows whose action is about as likely under the relabelled goal as under the commanded one."""
         if self.policy.goal_key not in data.observations:
@@ -457,6 +524,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
             next_observations=None
             if data.next_observations is None
             else {k: v[keep] for k, v in data.next_observations.items()},
+            next_goals=None if data.next_goals is None else data.next_goals[keep],
         )
 
     def _record_logits(self, logits: th.Tensor) -> None:

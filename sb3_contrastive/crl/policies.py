@@ -295,6 +295,11 @@ class ContrastivePolicy(BasePolicy):
         ``net_arch=[256] * 9`` or deeper build the residual towers of the 1000-layer networks work)
     :param target_critic: Whether to keep a Polyak-averaged copy of the critic (``critic_target``), which
         the TD objectives need; ``ContrastiveRL`` sets it from its ``loss``
+    :param final_layer_init: Half-width of the uniform initial weights of the critic towers' output layers (zero
+        biases), e.g. 1e-12 as stable contrastive RL's code (Zheng et al. 2023) starts them near zero; None keeps
+        ``weight_init``'s
+    :param goal_conditioned_critic: Whether ``phi`` also reads a commanded goal, ``phi(s, a, g) . psi(g_future)``
+        (TD InfoNCE's critic, its code's ``networks.py``); ``ContrastiveRL`` sets it from its ``loss``
     :param actor_min_std: Smallest standard deviation of the actor's Gaussian
     :param actor_std: How the actor's std is made: ``"softplus"`` (the paper's code) or ``"clamp"`` (SAC's
         clamped ``exp``). The default here is the one of models saved before the option; ``ContrastiveRL``
@@ -333,6 +338,8 @@ class ContrastivePolicy(BasePolicy):
         layer_norm: bool = False,
         residual_block_size: int = 0,
         target_critic: bool = False,
+        final_layer_init: float | None = None,
+        goal_conditioned_critic: bool = False,
         actor_min_std: float = 1e-6,
         actor_std: str = "clamp",
         weight_init: str = "torch",
@@ -371,6 +378,10 @@ class ContrastivePolicy(BasePolicy):
         self.layer_norm = layer_norm
         self.residual_block_size = residual_block_size
         self.target_critic = target_critic
+        self.goal_conditioned_critic = goal_conditioned_critic
+        if final_layer_init is not None and final_layer_init < 0:
+            raise ValueError(f"final_layer_init is a half-width of uniform weights: None or >= 0, got {final_layer_init}.")
+        self.final_layer_init = final_layer_init
         self.actor_min_std = actor_min_std
         self.actor_std = actor_std
         self.weight_init = weight_init
@@ -385,6 +396,8 @@ class ContrastivePolicy(BasePolicy):
         goal_space = spaces.Dict({self.goal_key: self.observation_space[self.goal_key]})
         actor_space = spaces.Dict({**state_space.spaces, **goal_space.spaces})
         actor_extractor = self.features_extractor_class(actor_space, **self.features_extractor_kwargs)
+        if self.goal_conditioned_critic:
+            state_space = actor_space  # phi reads the state and the commanded goal
         self.actor = ContrastiveActor(
             actor_space,
             self.action_space,  # type: ignore[arg-type]
@@ -405,6 +418,11 @@ class ContrastivePolicy(BasePolicy):
                 init_linear_layers(head, "fan_in")
             for heads in (self.critic.phi_heads, self.critic.psi_heads):
                 init_linear_layers(heads, "fan_avg")
+        if self.final_layer_init is not None:
+            for head in (*self.critic.phi_heads, *self.critic.psi_heads):
+                output = [layer for layer in head if isinstance(layer, nn.Linear)][-1]
+                nn.init.uniform_(output.weight, -self.final_layer_init, self.final_layer_init)
+                nn.init.zeros_(output.bias)
         self.critic_target: ContrastiveCritic | None = None
         if self.target_critic:
             self.critic_target = self.make_critic(state_space, goal_space, critic_arch)
@@ -415,7 +433,8 @@ class ContrastivePolicy(BasePolicy):
 
     def make_critic(self, state_space: spaces.Dict, goal_space: spaces.Dict, net_arch: list[int]) -> ContrastiveCritic:
         """
-        :param state_space: Space of the state keys
+        :param state_space: Space of the inputs of ``phi`` besides the action (the state keys, and the goal key
+            with ``goal_conditioned_critic``)
         :param goal_space: Space of the goal key
         :param net_arch: Hidden layer sizes of each tower
         :return: A new critic with this policy's settings
@@ -454,6 +473,14 @@ class ContrastivePolicy(BasePolicy):
         """
         return {**self.state(obs), self.goal_key: goals}
 
+    def critic_input(self, obs: PyTorchObs, goals: th.Tensor) -> dict[str, th.Tensor]:
+        """
+        :param obs: Observation dict holding at least the state keys
+        :param goals: Goals that condition ``phi`` (used only with ``goal_conditioned_critic``)
+        :return: The input of ``phi`` besides the action
+        """
+        return self.actor_input(obs, goals) if self.goal_conditioned_critic else self.state(obs)
+
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(
@@ -468,6 +495,8 @@ class ContrastivePolicy(BasePolicy):
             layer_norm=self.layer_norm,
             residual_block_size=self.residual_block_size,
             target_critic=self.target_critic,
+            final_layer_init=self.final_layer_init,
+            goal_conditioned_critic=self.goal_conditioned_critic,
             actor_min_std=self.actor_min_std,
             actor_std=self.actor_std,
             weight_init=self.weight_init,
