@@ -16,6 +16,7 @@ from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.common.evaluation import evaluate_success
 from sb3_contrastive.common.robustness import evaluate_perturbations
 from sb3_contrastive.envs.fetch_image import AWAY, PERTURBATIONS, FetchImageEnv
+from sb3_contrastive.envs.mujoco_images import sparse_reward
 from tests.goal_envs import TINY_KWARGS, random_policy_success
 
 gym.register_envs(gymnasium_robotics)
@@ -151,12 +152,19 @@ def test_compute_reward_batch_equals_per_sample_through_wrappers(task):
     np.testing.assert_array_equal(batch, rewards)
     distances = np.linalg.norm([i["achieved_position"] - i["desired_position"] for i in infos], axis=-1)
     np.testing.assert_array_equal(batch, -(distances >= 0.05).astype(float))
-    # A relabelled image goal carries no state: compute_reward refuses it rather than scoring the old goal.
-    other_goal = env.reset(seed=2)[0]["desired_goal"]
-    with pytest.raises(ValueError, match="relabelled"):
-        compute_reward(achieved[:1], other_goal[None], infos[:1])
-    with pytest.raises(ValueError, match="no state"):
-        compute_reward(achieved[0], desired[0], None)
+    # Without infos (SB3's HER passes empty ones) and channels first (as SB3 stores images), the positions behind
+    # the images the env returned give the same rewards.
+    np.testing.assert_array_equal(compute_reward(achieved, desired, None), batch)
+    np.testing.assert_array_equal(compute_reward(achieved.transpose(0, 3, 1, 2), desired.transpose(0, 3, 1, 2), [{}] * 50), batch)
+    # A relabelled goal, another image the env returned, is scored by the position behind it, not as the old goal.
+    other, other_info = env.reset(seed=2)
+    expected = sparse_reward(infos[0]["achieved_position"], other_info["desired_position"], 0.05)
+    assert compute_reward(achieved[:1], other["desired_goal"][None], infos[:1]) == expected
+    # An image that no env returned has no known position.
+    with pytest.raises(ValueError, match="neither"):
+        compute_reward(achieved[:1], 255 - other["desired_goal"][None], infos[:1])
+    with pytest.raises(ValueError, match="one dict per pair"):
+        compute_reward(achieved, desired, infos[:3])
     env.close()
 
 

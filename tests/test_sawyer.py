@@ -11,7 +11,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.envs import ENVS
-from sb3_contrastive.envs.mujoco_images import goal_info
+from sb3_contrastive.envs.mujoco_images import goal_info, sparse_reward
 from sb3_contrastive.envs.sawyer import SawyerGoalEnv
 from tests.goal_envs import TINY_KWARGS, random_policy_success, seeded_rollout
 
@@ -141,16 +141,17 @@ def test_compute_reward_batch_equals_per_sample_state_and_image():
     np.testing.assert_array_equal(image_env.compute_reward(frames, frames, np.array(infos)), truth)
     np.testing.assert_array_equal(image_env.compute_reward(frames, frames, infos), truth)
     np.testing.assert_array_equal([image_env.compute_reward(frames[0], frames[0], info) for info in infos], truth)
-    with pytest.raises(ValueError, match="state version with HER"):
-        image_env.compute_reward(frames, frames, [{}] * 50)
-    with pytest.raises(ValueError, match="state version with HER"):
-        image_env.compute_reward(frames[0], frames[0], None)
-    # A relabelled image goal carries no position: compute_reward refuses it rather than scoring the old goal.
+    with pytest.raises(ValueError, match="one dict per pair"):
+        image_env.compute_reward(frames, frames, [{}] * 49)
     obs, info = image_env.reset(seed=0)
-    other_goal = image_env.reset(seed=1)[0]["desired_goal"]
+    other, other_info = image_env.reset(seed=1)
     assert image_env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info) == float(info["is_success"]) - 1.0
-    with pytest.raises(ValueError, match="relabelled"):
-        image_env.compute_reward(obs["achieved_goal"], other_goal, info)
+    # A relabelled goal, another image the env returned, is scored by the position behind it, with or without info.
+    expected = sparse_reward(info["achieved_position"], other_info["desired_position"], 0.05)
+    assert image_env.compute_reward(obs["achieved_goal"], other["desired_goal"], info) == expected
+    assert image_env.compute_reward(obs["achieved_goal"], other["desired_goal"], None) == expected
+    with pytest.raises(ValueError, match="neither"):
+        image_env.compute_reward(obs["achieved_goal"], 255 - other["desired_goal"], info)
 
 
 @pytest.mark.parametrize("task", TASKS)

@@ -39,8 +39,10 @@ ENVS = {
         100,
     ),
 }
+# The ids whose observations and goals are images.
+IMAGE_IDS = [env_id for env_id in ENVS if "Image-" in env_id]
 for env_id, (entry_point, kwargs, max_episode_steps) in ENVS.items():
     if env_id not in registry:
         register(env_id, entry_point=entry_point, kwargs=kwargs, max_episode_steps=max_episode_steps)
 
-__all__ = ["ENVS", "MAZES", "PointMazeEnv", "PointReachEnv"]
+__all__ = ["ENVS", "IMAGE_IDS", "MAZES", "PointMazeEnv", "PointReachEnv"]

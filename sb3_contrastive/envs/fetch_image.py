@@ -71,8 +71,8 @@ class FetchImageEnv(gym.Env):
     ``info["achieved_position"]`` and ``info["desired_position"]`` (gripper or block xyz, goal xyz), which
     every ``info`` holds, and is vectorised over ``info`` given as one dict or a sequence / array of dicts:
     0 within ``distance_threshold``, -1 elsewhere. ``info`` also holds a checksum of both images: a
-    relabelled image goal carries no state of its own, so ``compute_reward`` raises if the images are not
-    the ones the ``info`` came with (hindsight relabelling with rewards, e.g. HER, needs the state tasks).
+    relabelled image goal (HER's) is scored by the position registered when an env of this process returned
+    that image (``mujoco_images.RENDERED_GOALS``), and an image of neither raises.
 
     Perturbations (the paper's appendix F.5), all defaulting to the original scene: ``perturbation`` names
     an entry of ``PERTURBATIONS``; ``object_rgba`` and ``table_rgba`` recolour the block and the table;
@@ -285,13 +285,15 @@ class FetchImageEnv(gym.Env):
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
         """
-        Sparse reward from the positions in ``info``: 0 within ``distance_threshold``, -1 elsewhere (float64).
+        Sparse reward from the positions behind the images (``reward_from_info``): 0 within
+        ``distance_threshold``, -1 elsewhere (float64). Relabelled goals (HER's) are scored by the positions
+        registered when the envs of this process returned those images.
 
-        :param achieved_goal: Images, ``(..., H, W, 3)``
-        :param desired_goal: Images, ``(..., H, W, 3)``
-        :param info: The ``info`` the images came with: one dict, or a sequence / array of dicts (one per image)
+        :param achieved_goal: Images, ``(..., H, W, 3)`` or channels first
+        :param desired_goal: Images of the same shape
+        :param info: The ``info`` of each pair's transition: one dict, or a sequence / array of dicts (one per image)
         :return: Rewards, of the images' leading shape
-        :raises ValueError: If ``info`` lacks the positions, or the images are not those it came with
+        :raises ValueError: If ``info`` lacks the positions, or an image is neither its ``info``'s nor a known one
         """
         return reward_from_info(achieved_goal, desired_goal, info, self.distance_threshold)
 

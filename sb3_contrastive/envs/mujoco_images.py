@@ -7,20 +7,25 @@ What the image goal envs of MuJoCo scenes (``fetch_image``, ``sawyer``) share.
 - ``preserved_state``: place the scene elsewhere (at the goal) in a ``with`` block, render it, and have
   the simulator's state put back exactly afterwards, the solver's warm start included.
 - ``goal_info`` and ``reward_from_info``: a 3-D render does not give positions back, so each step's
-  ``info`` carries them, with a digest of both images; the sparse reward is read from there, and images
-  that are not the ones their ``info`` came with (a relabelled image goal) raise instead of being scored
-  as the old goal.
+  ``info`` carries them, with a digest of both images, and ``RENDERED_GOALS`` keeps the position behind
+  every image digest that the image envs of this process have returned. The sparse reward reads the
+  positions from the ``info`` where its images are the ones given, else from ``RENDERED_GOALS`` (a
+  relabelled goal: hindsight relabelling such as SB3's HER pairs a transition with a later achieved
+  image); an image of neither raises instead of being scored as another goal.
 """
 
 import atexit
 import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
+from itertools import compress
 from typing import Any
 from zlib import crc32
 
 import mujoco
 import numpy as np
+
+from sb3_contrastive.envs.image_layout import channels_last
 
 CAMERA_KEYS = ("lookat", "distance", "azimuth", "elevation")
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION  # time, qpos, qvel, act, warm start, mocap, controls, forces, ...
@@ -145,6 +150,43 @@ def preserved_state(model: mujoco.MjModel, data: mujoco.MjData) -> Iterator[np.n
         set_state(model, data, state)
 
 
+class GoalImageRegistry:
+    """
+    The position behind each goal image an env has returned, by image digest, for scoring relabelled
+    image goals. One registry serves the envs of a process (``RENDERED_GOALS``): SB3's ``HerReplayBuffer``
+    calls ``compute_reward`` on env 0 only, which then scores the images of every env of a ``DummyVecEnv``
+    (in a ``SubprocVecEnv`` each worker knows only its own). Images that render alike (positions less than a
+    pixel apart) share a digest and keep the last position registered. The oldest entries go beyond
+    ``capacity``.
+
+    :param capacity: Most digests kept (default: SB3's default replay buffer size, in env steps)
+    """
+
+    def __init__(self, capacity: int = 1_000_000):
+        self.capacity = capacity
+        self._positions: dict[int, tuple[float, ...]] = {}
+
+    def __len__(self) -> int:
+        return len(self._positions)
+
+    def add(self, digest: int, position: np.ndarray) -> None:
+        """
+        :param digest: ``image_digest`` of an image
+        :param position: What that image shows at the goal's place (the gripper or object xyz, or the goal's)
+        """
+        self._positions.pop(digest, None)  # re-added last: the newest entries are the last to go
+        self._positions[digest] = tuple(float(x) for x in position)
+        if len(self._positions) > self.capacity:
+            del self._positions[next(iter(self._positions))]
+
+    def get(self, digest: int) -> tuple[float, ...] | None:
+        """:return: The position registered for ``digest``, or None"""
+        return self._positions.get(digest)
+
+
+RENDERED_GOALS = GoalImageRegistry()
+
+
 def image_digest(images: np.ndarray) -> np.ndarray:
     """
     :param images: uint8 images, ``(..., H, W, 3)``
@@ -164,14 +206,22 @@ def goal_info(
     :param achieved_position: What the goal is about (the gripper or the object), xyz
     :param desired_position: The goal's xyz
     :return: The entries of the step's ``info`` that ``reward_from_info`` reads: both positions (float64
-        copies) and both images' digests (``achieved_goal_digest``, ``desired_goal_digest``)
+        copies) and both images' digests (``achieved_goal_digest``, ``desired_goal_digest``), which are also
+        added to ``RENDERED_GOALS``
     """
-    return {
+    info = {
         "achieved_position": np.array(achieved_position, dtype=np.float64),
         "desired_position": np.array(desired_position, dtype=np.float64),
         "achieved_goal_digest": int(image_digest(achieved_image)),
         "desired_goal_digest": int(image_digest(desired_image)),
     }
+    _register(info)
+    return info
+
+
+def _register(info: dict[str, Any]) -> None:
+    RENDERED_GOALS.add(info["achieved_goal_digest"], info["achieved_position"])
+    RENDERED_GOALS.add(info["desired_goal_digest"], info["desired_position"])
 
 
 def sparse_reward(achieved_position: np.ndarray, desired_position: np.ndarray, distance_threshold: float) -> np.ndarray:
@@ -187,43 +237,49 @@ def sparse_reward(achieved_position: np.ndarray, desired_position: np.ndarray, d
 
 def reward_from_info(achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any, distance_threshold: float) -> np.ndarray:
     """
-    The sparse reward of image goals, from the positions in the ``info`` they came with (see ``goal_info``),
-    vectorised: ``info`` is one dict (one pair of images) or a sequence / array of dicts, one per pair.
+    The sparse reward of image goals, vectorised. Each image's position is that of the ``info`` of its pair
+    where the image is the one that ``info`` came with (see ``goal_info``), else the one ``RENDERED_GOALS``
+    holds for it: a relabelled goal, or no info at all (SB3's ``HerReplayBuffer`` passes empty dicts unless
+    ``copy_info_dict=True``).
 
-    :param achieved_goal: Images, ``(..., H, W, 3)``
+    :param achieved_goal: Images, ``(..., H, W, 3)`` or channels first, ``(..., 3, H, W)``
     :param desired_goal: Images of the same shape
-    :param info: The ``info`` the images came with: one dict, or a sequence / array of dicts
+    :param info: The ``info`` of each pair's transition: None or one dict (for every pair), or a sequence /
+        array of dicts, one per pair
     :param distance_threshold: Success radius
     :return: 0 within ``distance_threshold`` of the goal, -1 elsewhere, float64, of the images' leading shape
-    :raises ValueError: If an ``info`` lacks the positions or digests, if there is not one per pair of
-        images, or if the images are not those their ``info`` came with (a relabelled image goal)
+    :raises ValueError: If the infos are not one per pair of images, or if an image is neither its ``info``'s
+        nor one that the image envs of this process returned
     """
-    achieved_goal, desired_goal = np.asarray(achieved_goal), np.asarray(desired_goal)
+    achieved_goal, desired_goal = channels_last(achieved_goal), channels_last(desired_goal)
     if achieved_goal.ndim < 3 or achieved_goal.shape != desired_goal.shape:
         raise ValueError(
             f"achieved_goal and desired_goal must be images of one shape (..., H, W, 3), got {achieved_goal.shape} and "
             f"{desired_goal.shape}: pass the goals the env returned."
         )
     batch_shape = achieved_goal.shape[:-3]
-    infos = [info] if isinstance(info, dict) else np.asarray(info, dtype=object).ravel().tolist()
-    if not infos or not all(isinstance(item, dict) and all(key in item for key in INFO_KEYS) for item in infos):
+    n_pairs = int(np.prod(batch_shape))
+    infos = [info or {}] * n_pairs if info is None or isinstance(info, dict) else np.asarray(info, dtype=object).ravel().tolist()
+    if len(infos) != n_pairs or not all(isinstance(item, dict) for item in infos):
         raise ValueError(
-            f"The image envs' compute_reward reads the positions and image digests ({', '.join(INFO_KEYS)}) from the "
-            f"info of each pair of images and got {type(info).__name__} without them: image goals carry no state, so "
-            "pass the infos the env returned with the images, or use the state version with HER."
+            f"compute_reward takes None, one info dict, or one dict per pair of images, and got {len(infos)} items for "
+            f"{n_pairs} pairs: pass the infos the env returned with the images."
         )
-    if len(infos) != int(np.prod(batch_shape)):
-        raise ValueError(
-            f"compute_reward takes one info per pair of images, and got {len(infos)} for {int(np.prod(batch_shape))} "
-            "pairs: pass the infos the env returned with the images."
-        )
-    digests = np.array([[item["achieved_goal_digest"], item["desired_goal_digest"]] for item in infos], dtype=np.int64)
-    digests = digests.reshape(*batch_shape, 2)
-    if np.any(image_digest(achieved_goal) != digests[..., 0]) or np.any(image_digest(desired_goal) != digests[..., 1]):
-        raise ValueError(
-            "The images are not those their info came with: a relabelled image goal carries no state to score it by, "
-            "so use the state version with HER (or any reward-based relabelling)."
-        )
-    achieved = np.array([item["achieved_position"] for item in infos], dtype=np.float64).reshape(*batch_shape, -1)
-    desired = np.array([item["desired_position"] for item in infos], dtype=np.float64).reshape(*batch_shape, -1)
-    return sparse_reward(achieved, desired, distance_threshold)
+    complete = [all(key in item for key in INFO_KEYS) for item in infos]
+    for item in compress(infos, complete):  # a process that loaded a saved buffer learns its transitions' images here
+        _register(item)
+    positions = []
+    for which, images in (("achieved", achieved_goal), ("desired", desired_goal)):
+        found = []
+        for digest, item, has_keys in zip(image_digest(images).ravel().tolist(), infos, complete, strict=True):
+            own = has_keys and digest == item[f"{which}_goal_digest"]
+            position = item[f"{which}_position"] if own else RENDERED_GOALS.get(digest)
+            if position is None:
+                raise ValueError(
+                    f"A {which} goal image is neither the one its info came with nor one that the image envs of this "
+                    "process returned, so its position is unknown: relabel goals with images these envs rendered (with "
+                    "HER, use a DummyVecEnv: HER scores rewards on env 0, and a SubprocVecEnv worker knows only its own)."
+                )
+            found.append(position)
+        positions.append(np.array(found, dtype=np.float64).reshape(*batch_shape, -1))
+    return sparse_reward(positions[0], positions[1], distance_threshold)

@@ -7,6 +7,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_contrastive.envs.image_layout import channels_last
+
 # "#" is a wall cell, "." a free cell. Our own layouts: one corridor spiralling to the centre, and a
 # 3 x 3 grid of 3 x 3 rooms joined by one-cell doorways.
 MAZES = {
@@ -140,8 +142,8 @@ class PointMazeEnv(gym.Env):
         )
 
     def _distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
-        if self.image:
-            achieved_goal, desired_goal = self.positions_from_images(achieved_goal), self.positions_from_images(desired_goal)
+        if self.image:  # goals in either channel order (SB3's buffers hold images channels first)
+            achieved_goal, desired_goal = (self.positions_from_images(channels_last(g)) for g in (achieved_goal, desired_goal))
         return np.linalg.norm(achieved_goal - desired_goal, axis=-1)
 
     def shortest_path_length(self, start: np.ndarray, goal: np.ndarray) -> int:

@@ -68,8 +68,8 @@ class SawyerGoalEnv(gym.Env):
     not drawn, so Meta-World's goal marker never gives the goal away. A 3-D render does not give the
     object's position back, so ``compute_reward`` reads it from ``info["achieved_position"]`` and
     ``info["desired_position"]`` (every step's info has them). ``info`` also holds a checksum of both
-    images: a relabelled image goal carries no position, so ``compute_reward`` raises if the images are not
-    the ones the ``info`` came with (HER needs the state version).
+    images: a relabelled image goal (HER's) is scored by the position registered when an env of this process
+    returned that image (``mujoco_images.RENDERED_GOALS``), and an image of neither raises.
 
     :param task: ``"push"`` (sawyer push) or ``"bin"`` (sawyer bin)
     :param image: Whether observations and goals are images instead of states
@@ -179,7 +179,7 @@ class SawyerGoalEnv(gym.Env):
         """
         Sparse reward, vectorised over leading axes: 0 within the threshold, -1 elsewhere (float64). The
         image versions take the positions from ``info`` (one dict, or an array or sequence of them, one per
-        image), and raise if the images are not those the ``info`` came with (``reward_from_info``).
+        image), or for relabelled image goals from the positions registered with the images (``reward_from_info``).
         """
         if self.image:
             return reward_from_info(achieved_goal, desired_goal, info, self.distance_threshold)
