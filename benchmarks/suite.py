@@ -37,7 +37,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from sb3_contrastive.crl.crl import CRITIC_LOSSES
+from sb3_contrastive.crl.crl import CRITIC_LOSSES, JAXGCRL, STABLE_CRL
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
@@ -95,6 +95,15 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     # the yaml's [256, 256] networks and batch 256 (theirs, three 512-unit layers and batch 2048, take ~50x the
     # arithmetic per update), at 1/8.
     "sac_her_zoo_push_utd_1_8": ("sac_her", {"gamma": 0.95, "learning_rate": 1e-3, "tau": 0.05, "gradient_steps": 8}),
+    # SAC + HER's strongest measured FetchPush setting (issue probes: 0.30 / 0.10 / 0.02 at 300k steps): 8 envs and
+    # 2 updates per 2 steps of each (1/8), rl-zoo's gamma 0.95 and lr 1e-3, on the yaml's [256, 256] and VecNormalize.
+    "sac_her_8envs_utd_1_8": (
+        "sac_her",
+        {"n_envs": 8, "train_freq": 2, "gradient_steps": 2, "gamma": 0.95, "learning_rate": 1e-3},
+    ),
+    # The later contrastive-RL recipes (sb3_contrastive.crl.JAXGCRL and STABLE_CRL; TD InfoNCE is the loss above).
+    "contrastive_rl_jaxgcrl": ("contrastive_rl", JAXGCRL),
+    "contrastive_rl_stable": ("contrastive_rl", STABLE_CRL),
 }
 
 
@@ -108,6 +117,7 @@ class Task:
     :param seeds: Seeds of this task (default: the suite's)
     :param agents: Agents of this task (default: the suite's)
     :param max_minutes: Wall-clock budget of each run (it stops there if ``steps`` are not reached first)
+    :param checkpoint_freq: Env steps between two resumable checkpoints (None: none), for runs longer than a session
     """
 
     steps: int
@@ -117,6 +127,7 @@ class Task:
     seeds: tuple[int, ...] | None = None
     agents: tuple[str, ...] | None = None
     max_minutes: float | None = None
+    checkpoint_freq: int | None = None
 
 
 @dataclass(frozen=True)
@@ -248,6 +259,23 @@ SUITES = {
         agents=["contrastive_rl", "sac_her_utd_1_8", "sac_her_zoo_push_utd_1_8", "td3_her_utd_1_8"],
         seeds=[0, 1, 2],
     ),
+    # The paper's budget, 1M env steps, over several working periods (each job checkpoints every evaluation and
+    # goes on with `train_eval --resume`; benchmarks/RESULTS.md, "FetchPush at 1M env steps").
+    "fetch_push_1m": Suite(
+        tasks={"FetchPush-v4": Task(1_000_000, 25_000, checkpoint_freq=25_000)},
+        agents=["contrastive_rl", "sac_her_8envs_utd_1_8"],
+        seeds=[0],
+    ),
+    # Learning per env step (benchmarks/RESULTS.md, "ladder"): the shipped defaults, TD InfoNCE and the later
+    # recipes, with SAC + HER (rl-zoo's reach entry) as the reference on every rung.
+    "ladder": Suite(
+        tasks={
+            "sb3_contrastive/PointReach-v0": Task(10_000, 1_000, eval_episodes=30),
+            "FetchReach-v4": Task(8_000, 1_000, eval_episodes=30),
+        },
+        agents=["contrastive_rl", "contrastive_rl_td_infonce", "contrastive_rl_jaxgcrl", "contrastive_rl_stable", "sac_her"],
+        seeds=[0, 1, 2],
+    ),
 }
 
 
@@ -268,7 +296,8 @@ class Job:
             sys.executable, "-m", "benchmarks.train_eval", "--env", self.env_id, "--algo", algo, "--seed", str(self.seed),
             "--steps", str(self.task.steps), "--eval-freq", str(self.task.eval_freq),
             "--eval-episodes", str(self.task.eval_episodes), "--out", _from_root(self.out),
-            *(["--max-minutes", str(self.task.max_minutes)] if self.task.max_minutes else []), "--set", *settings,
+            *(["--max-minutes", str(self.task.max_minutes)] if self.task.max_minutes else []),
+            *(["--checkpoint-freq", str(self.task.checkpoint_freq)] if self.task.checkpoint_freq else []), "--set", *settings,
         ]  # fmt: skip
 
 
@@ -395,8 +424,9 @@ def write_report(suite: Suite, results: Path) -> str:
     :param results: Its results folder
     :return: The markdown table
     """
-    columns = ["task", "agent", "seeds", "steps", "success (final step)", "success (any step)", "wall time (s)",
-               "env steps to 0.9 (any step)", "any step over the zero-action floor, first / last 5 evaluations"]  # fmt: skip
+    columns = ["task", "agent", "seeds", "steps", "success (final step)", "success (any step)", "time at goal",
+               "wall time (s)", "env steps to 0.9 (any step)",
+               "any step over the zero-action floor, first / last 5 evaluations"]  # fmt: skip
     lines = ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns)]
     commands, machines = [], set()
     for env_id, task in suite.tasks.items():
@@ -415,9 +445,12 @@ def write_report(suite: Suite, results: Path) -> str:
             if not summaries:
                 continue
             final, any_step = [s["success_final"] for s in summaries], [s["success_any"] for s in summaries]
+            # Runs made before time at goal was measured lack it.
+            at_goal = [s["time_at_goal"] for s in summaries if "time_at_goal" in s]
             lines.append(
                 f"| {env_id} | {agent} | {len(summaries)} | {_steps_range(summaries)} "
-                f"| {_mean_std(final)} | {_mean_std(any_step)} | {np.mean([s['train_seconds'] for s in summaries]):.0f} "
+                f"| {_mean_std(final)} | {_mean_std(any_step)} | {_mean_std(at_goal) if at_goal else '-'} "
+                f"| {np.mean([s['train_seconds'] for s in summaries]):.0f} "
                 f"| {_steps_to(summaries, 0.9)} | {_over_floor(summaries, floors)} |"
             )
             commands.append(summaries[0].get("command", "").replace(f"{ROOT}/", ""))

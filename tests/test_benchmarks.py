@@ -85,12 +85,16 @@ def test_report_pairs_each_seed_with_its_zero_action_floor(tmp_path):
         summary = {"seed": seed, "steps": 10 * len(curve), "success_final": 0.0, "success_any": curve[-1],
                    "train_seconds": 1.0, "curve_timesteps": (10 * evaluations).tolist(),
                    "curve_train_seconds": (60.0 * evaluations).tolist(), "curve_success_any": curve}  # fmt: skip
+        if agent == "contrastive_rl":  # the baseline's summaries predate time at goal
+            summary["time_at_goal"] = 0.2 + 0.2 * seed
         (run / "summary.json").write_text(json.dumps(summary))
     (tmp_path / "zero_action_FetchPush-v4_seed_0.json").write_text("[0.1, 0.0, 0.1, 0.5]")
     table = write_report(suite, tmp_path)
     over = {row.split("|")[2].strip(): row.split("|")[-2].strip() for row in table.splitlines() if row.startswith("| Fetch")}
     # Seed 0 alone has a floor: (0.0 + 0.2 + 0.2) / 3 over its 3 evaluations (fewer than 5, so first = last).
     assert over == {"contrastive_rl": "+0.13 / +0.13 (1 of 2 seeds)", "sac_her": "+0.05 / +0.05"}
+    at_goal = {row.split("|")[2].strip(): row.split("|")[7].strip() for row in table.splitlines() if row.startswith("| Fetch")}
+    assert at_goal == {"contrastive_rl": "0.30 ± 0.10", "sac_her": "-"}
     (tmp_path / "zero_action_FetchPush-v4_seed_1.json").write_text("[0.0, 0.0, 0.2]")
     table = write_report(suite, tmp_path)
     assert "| +0.17 / +0.17 |" in table  # the mean of seed 0's +0.13 and seed 1's +0.20
