@@ -2,6 +2,7 @@
 Speed and memory of ContrastiveRL against SB3's SAC + HerReplayBuffer, measured in one run.
 
     python -m benchmarks.speed [--steps 4000] [--compile] [--out benchmarks/results/speed.json]
+    python -m benchmarks.speed --costs [--out benchmarks/results/update_costs.json]
 
 Both agents use the same env (FetchReach-v4), batch (256), networks ([256, 256]) and train/gradient
 frequency (16 env steps, then 16 gradient steps). Reported: env steps/s of the whole ``learn`` loop,
@@ -9,6 +10,10 @@ gradient updates/s of ``train``, ``sample()`` calls/s of the buffer, bytes per s
 equal capacity, and the bare env's steps/s (the floor that physics sets). ``--compile`` adds a third
 agent, ContrastiveRL with every tower and actor MLP wrapped in ``torch.compile``, and its ratios to the
 plain one.
+
+``--costs`` instead reports the arithmetic of one ContrastiveRL gradient step at batch 256 (torch's
+``FlopCounterMode``), its milliseconds, and its floor: those FLOPs at this core's float32 matmul rate. On
+a state task (FetchReach-v4) and on the image maze with the actor on CNNs of its own and on the critic's.
 """
 
 import argparse
@@ -23,6 +28,7 @@ import gymnasium_robotics
 import numpy as np
 import torch as th
 from stable_baselines3 import SAC, HerReplayBuffer
+from torch.utils.flop_counter import FlopCounterMode
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_contrastive import ContrastiveRL
@@ -85,12 +91,63 @@ def steps_per_second(env_id: str, n_steps: int) -> float:
     return n_steps / (time.perf_counter() - start)
 
 
+def matmul_flops_per_second(size: int = 1024, repeats: int = 20) -> float:
+    """:return: float32 FLOP/s of ``size x size`` matmuls on this process's torch threads"""
+    a, b = th.randn(size, size), th.randn(size, size)
+    a @ b  # warm-up
+    return 2 * size**3 / (1 / timed(lambda: a @ b, repeats))
+
+
+def gradient_step_cost(model: ContrastiveRL, batch_size: int = 256, repeats: int = 5) -> dict[str, float]:
+    """
+    :param model: A model whose buffer holds finished episodes
+    :return: GFLOP of one gradient step, its milliseconds (mean of ``repeats``) and its floor in milliseconds
+    """
+    with FlopCounterMode(display=False) as counter:
+        model.train(gradient_steps=1, batch_size=batch_size)
+    flops = counter.get_total_flops()
+    ms = 1000 / timed(lambda: model.train(gradient_steps=1, batch_size=batch_size), repeats)
+    return {"gflop": flops / 1e9, "ms": ms, "floor_ms": 1000 * flops / matmul_flops_per_second()}
+
+
+def update_costs() -> dict[str, dict[str, float]]:
+    """:return: ``gradient_step_cost`` of the package defaults on a state task and on the image maze"""
+    settings = dict(learning_starts=10**9, buffer_size=20_000, seed=0, device="cpu")  # random actions fill the buffer
+    models = {
+        "FetchReach-v4 (state)": ContrastiveRL("MultiInputPolicy", gym.make(ENV_ID), **settings),
+        **{
+            f"PointSpiral11x11Image-v0 (actor_encoder={encoder!r})": ContrastiveRL(
+                "MultiInputPolicy",
+                gym.make("sb3_contrastive/PointSpiral11x11Image-v0"),
+                policy_kwargs=dict(actor_encoder=encoder),
+                **settings,
+            )
+            for encoder in ("own", "critic")
+        },
+    }
+    costs = {}
+    for name, model in models.items():
+        model.learn(1_000)
+        model.train(gradient_steps=2, batch_size=256)  # warm-up
+        costs[name] = gradient_step_cost(model)
+    return costs
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=4_000, help="timed env steps of the learn loop, after warm-up")
     parser.add_argument("--compile", action="store_true", help="also time ContrastiveRL with torch.compile")
-    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/speed.json"))
+    parser.add_argument("--costs", action="store_true", help="only FLOPs and ms of one gradient step, against their floor")
+    parser.add_argument("--out", type=Path, default=None, help="default: benchmarks/results/speed.json (update_costs.json)")
     args = parser.parse_args()
+    if args.costs:
+        costs = {**update_costs(), "machine": {"platform": platform.platform(), "threads": th.get_num_threads()}}
+        out = args.out or Path("benchmarks/results/update_costs.json")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(costs, indent=2))
+        for name, row in costs.items():
+            print(name, {key: round(value, 2) if isinstance(value, float) else value for key, value in row.items()})
+        return
 
     agents = make_agents()
     if args.compile:
@@ -132,8 +189,9 @@ def main() -> None:
         }
     results["bare env"] = {"env_steps_per_s": steps_per_second(ENV_ID, 5_000)}
     results["machine"] = {"platform": platform.platform(), "cpus": th.get_num_threads(), "torch": th.__version__}  # type: ignore[dict-item]
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2))
+    out = args.out or Path("benchmarks/results/speed.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=2))
     for name, row in results.items():
         print(name, {key: round(value, 3) if isinstance(value, float) else value for key, value in row.items()})
 

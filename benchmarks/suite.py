@@ -36,6 +36,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from torch import nn
 
 from sb3_contrastive.crl.crl import CRITIC_LOSSES, JAXGCRL, STABLE_CRL
 
@@ -102,8 +103,12 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
         {"n_envs": 8, "train_freq": 2, "gradient_steps": 2, "gamma": 0.95, "learning_rate": 1e-3},
     ),
     # The later contrastive-RL recipes (sb3_contrastive.crl.JAXGCRL and STABLE_CRL; TD InfoNCE is the loss above).
+    # STABLE_CRL runs at each task's own width: its 4 x 1024 towers take ~60x the arithmetic of [64, 64] per update.
     "contrastive_rl_jaxgcrl": ("contrastive_rl", JAXGCRL),
-    "contrastive_rl_stable": ("contrastive_rl", STABLE_CRL),
+    "contrastive_rl_stable": (
+        "contrastive_rl",
+        {**STABLE_CRL, "policy_kwargs": {k: v for k, v in STABLE_CRL["policy_kwargs"].items() if k != "net_arch"}},
+    ),
 }
 
 
@@ -291,7 +296,7 @@ class Job:
 
     def command(self) -> list[str]:
         algo, overrides = AGENTS[self.agent]
-        settings = [f"{key}={value!r}" for key, value in {**self.task.overrides, **overrides}.items()]
+        settings = [f"{key}={_python_source(value)}" for key, value in {**self.task.overrides, **overrides}.items()]
         return [
             sys.executable, "-m", "benchmarks.train_eval", "--env", self.env_id, "--algo", algo, "--seed", str(self.seed),
             "--steps", str(self.task.steps), "--eval-freq", str(self.task.eval_freq),
@@ -299,6 +304,15 @@ class Job:
             *(["--max-minutes", str(self.task.max_minutes)] if self.task.max_minutes else []),
             *(["--checkpoint-freq", str(self.task.checkpoint_freq)] if self.task.checkpoint_freq else []), "--set", *settings,
         ]  # fmt: skip
+
+
+def _python_source(value: Any) -> str:
+    """:return: ``value`` as the source that ``train_eval --set`` reads back (torch activations as ``nn.<Name>``)"""
+    if isinstance(value, type) and getattr(nn, value.__name__, None) is value:
+        return f"nn.{value.__name__}"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{key!r}: {_python_source(item)}" for key, item in value.items()) + "}"
+    return repr(value)
 
 
 def _from_root(path: Path) -> str:

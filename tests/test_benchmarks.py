@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import torch as th
 
-from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, load_hyperparams, make_action_noise
-from benchmarks.suite import AGENTS, SUITES, Suite, Task, launch, suite_jobs, write_report
-from benchmarks.train_eval import make_envs, train_eval
+from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, evaluate_strings, load_hyperparams, make_action_noise
+from benchmarks.suite import AGENTS, RESULTS, SUITES, Job, Suite, Task, launch, suite_jobs, write_report
+from benchmarks.train_eval import make_envs, parse_overrides, train_eval
 from benchmarks.zero_action import zero_action_success
 from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.common.evaluation import evaluate_success
@@ -189,3 +189,10 @@ def test_train_eval_vectorises_wraps_merges_policy_kwargs_and_keeps_its_wall_clo
     assert np.diff(summary["curve_timesteps"]).tolist() == [100] * (len(seconds) - 1)
     with pytest.raises(ValueError, match="vec_env_class"):
         train_eval("FetchPush-v4", 0, tmp_path / "bad", 100, {"vec_env_class": "threads"})
+
+
+@pytest.mark.parametrize("agent", list(AGENTS))
+def test_every_agents_command_reads_back_its_settings(agent):
+    """A job's --set holds its settings as train_eval reads them back, activation classes included (JAXGCRL's SiLU)."""
+    command = Job("FetchPush-v4", agent, 0, Task(100, 50), RESULTS / "unused").command()
+    assert evaluate_strings(parse_overrides(command[command.index("--set") + 1 :])) == AGENTS[agent][1]

@@ -148,12 +148,12 @@ def test_random_goal_fraction_sets_the_share_of_random_actor_goals(fraction):
     model = ContrastiveRL(
         "MultiInputPolicy", make_point_env(), **FAST, random_goal_fraction=fraction, double_actor_batch=False, seed=0
     )
-    n, dim = 4_000, model.policy.repr_dim
-    states = {"observation": th.zeros(n, 2)}
-    own, random = (th.zeros(n, 2), th.zeros(1, n, dim)), (th.ones(n, 2), th.ones(1, n, dim))
-    _, _, goals, psi, weights = model._actor_batch(states, th.zeros(n, 8), own[0], own[1], random[0], random[1])
-    share = (goals[:, 0] == 1).float().mean().item()
-    assert abs(share - fraction) < 0.03 and th.equal(psi[0, :, 0], goals[:, 0]) and th.equal(weights, th.ones(n))
+    n = 4_000
+    rows, goal_index, weights = model._actor_batch(n, th.device("cpu"))
+    # Row i's random goal is row i - 1's; its own is row i's.
+    share = (goal_index == (rows - 1) % n).float().mean().item()
+    assert abs(share - fraction) < 0.03 and th.equal(rows, th.arange(n)) and th.equal(weights, th.ones(n))
+    assert ((goal_index == rows) | (goal_index == (rows - 1) % n)).all()
 
 
 def test_dict_net_arch_and_one_critic_shape_the_networks():

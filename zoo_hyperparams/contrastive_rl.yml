@@ -53,6 +53,10 @@ sb3_contrastive/FetchReachImage-v0: &fetch_image
   gradient_steps: 64
   ent_coef: 'auto'
   target_entropy: 0.0
+  # The actor reads the critic's CNN features, detached (as DrQ and SAC-AE), instead of two CNNs of its own (the
+  # paper code's actor has its own encoder): 10.3 instead of 19.5 GFLOP per update at batch 256 on the maze
+  # (benchmarks/RESULTS.md, "Image updates").
+  policy_kwargs: "dict(actor_encoder='critic')"
 
 sb3_contrastive/FetchPushImage-v0:
   <<: *fetch_image
@@ -82,6 +86,8 @@ sb3_contrastive/PointSpiral11x11Image-v0: &point_maze_image
   gradient_steps: 64
   ent_coef: 'auto'
   target_entropy: 0.0
+  # The actor reads the critic's CNN features, as above.
+  policy_kwargs: "dict(actor_encoder='critic')"
 
 sb3_contrastive/PointNineRoomsImage-v0:
   <<: *point_maze_image
@@ -124,6 +130,8 @@ sb3_contrastive/SawyerPushImage-v0: &sawyer_image
   gradient_steps: 64
   ent_coef: 'auto'
   target_entropy: 0.0
+  # The actor reads the critic's CNN features, as above.
+  policy_kwargs: "dict(actor_encoder='critic')"
 
 sb3_contrastive/SawyerBinImage-v0:
   <<: *sawyer_image

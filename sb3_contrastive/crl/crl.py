@@ -14,7 +14,9 @@ from stable_baselines3.common.base_class import maybe_make_env
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.save_util import load_from_pkl
+from stable_baselines3.common.torch_layers import CombinedExtractor
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import configure_logger, polyak_update
 from torch import nn
@@ -359,7 +361,8 @@ class ContrastiveRL(OffPolicyAlgorithm):
             # Critic: B x B logits, positives on the diagonal, the other rows' goals as negatives.
             state_features = self.critic.state_features(self.policy.critic_input(states, random_goals))
             phi = self.critic.phi_from_features(state_features, data.actions)
-            psi = self.critic.psi({self.policy.goal_key: data.goals})
+            goal_features = self.critic.goal_features({self.policy.goal_key: data.goals})
+            psi = self.critic.psi_from_features(goal_features)
             if self.loss == "td_infonce":
                 critic_loss, logits = self._td_infonce_loss(data, phi, psi, random_goals)
             else:
@@ -382,7 +385,9 @@ class ContrastiveRL(OffPolicyAlgorithm):
                     actor_features = self.critic.state_features(self.policy.critic_input(actor_states, actor_goals))
             else:
                 actor_features = state_features.detach()[rows]
-            actions_pi, log_prob = self.actor.action_log_prob(self.policy.actor_input(actor_states, actor_goals))
+            actions_pi, log_prob = self.actor.action_log_prob_from_features(
+                self._actor_features(states, data.goals, rows, goal_index, state_features, goal_features)
+            )
             phi_pi = self.critic.phi_from_features(actor_features, actions_pi)
             if self.loss == "td_infonce":
                 # Its code's actor loss: each row's goal classified among the batch's goals, a softmax over them.
@@ -460,6 +465,45 @@ class ContrastiveRL(OffPolicyAlgorithm):
             use_random = th.rand(n_rows, device=self.device) < self.random_goal_fraction
             goal_index = th.where(use_random, random, rows)
         return rows, goal_index, th.ones(n_rows, device=device)
+
+    def _actor_features(
+        self,
+        states: dict[str, th.Tensor],
+        goals: th.Tensor,
+        rows: th.Tensor,
+        goal_index: th.Tensor,
+        state_features: th.Tensor,
+        goal_features: th.Tensor,
+    ) -> th.Tensor:
+        """
+        The actor's input features of every row of the actor loss, each of the batch's states and goals encoded
+        once (``_actor_batch`` repeats them): with ``actor_encoder="critic"`` the critic pass's features, detached;
+        else each key's encoder of the actor's ``CombinedExtractor`` on the batch, then picked per row.
+
+        :param states: The batch's state keys
+        :param goals: The batch's goals
+        :param rows: Each actor row's state (``_actor_batch``)
+        :param goal_index: Each actor row's goal
+        :param state_features: The critic's features of ``states``
+        :param goal_features: The critic's features of ``goals``
+        :return: ``(len(rows), features_dim)`` features
+        """
+        if self.policy.actor_encoder == "critic":
+            return th.cat([state_features.detach()[rows], goal_features.detach()[goal_index]], dim=1)
+        extractor = self.actor.features_extractor
+        if not isinstance(extractor, CombinedExtractor):  # another extractor: the rows as they are
+            actor_states = {key: value[rows] for key, value in states.items()}
+            return self.actor.extract_features(self.policy.actor_input(actor_states, goals[goal_index]), extractor)
+        observations = preprocess_obs(
+            self.policy.actor_input(states, goals), self.actor.observation_space, normalize_images=self.actor.normalize_images
+        )
+        return th.cat(
+            [
+                encoder(observations[key])[goal_index if key == self.policy.goal_key else rows]
+                for key, encoder in extractor.extractors.items()
+            ],
+            dim=1,
+        )
 
     def _td_loss(
         self, data: GoalReplayBufferSamples, logits: th.Tensor, random_goals: th.Tensor

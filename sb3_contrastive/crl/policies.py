@@ -25,6 +25,7 @@ ACTOR_STDS = ("softplus", "clamp")
 # Initial weights: "reference" (the paper's code: Glorot-uniform critic towers, VarianceScaling(1, fan_in,
 # uniform) actor, zero biases) or "torch" (PyTorch's defaults).
 WEIGHT_INITS = ("reference", "torch")
+ACTOR_ENCODERS = ("own", "critic")
 
 
 def init_linear_layers(module: nn.Module, fan: str) -> None:
@@ -113,12 +114,28 @@ class ContrastiveActor(Actor):
         return self.action_dist.proba_distribution(mean_actions, log_std).log_prob(actions)
 
     def get_action_dist_params(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
-        latent_pi = self.latent_pi(self.extract_features(obs, self.features_extractor))
+        return *self.dist_params_from_features(self.extract_features(obs, self.features_extractor)), {}
+
+    def dist_params_from_features(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """
+        :param features: Output of the features extractor
+        :return: The mean and the log std of the Gaussian before the tanh
+        """
+        latent_pi = self.latent_pi(features)
         if self.std_parameterization == "softplus":
             log_std = th.log(F.softplus(self.log_std(latent_pi)) + self.min_std)  # type: ignore[operator]
         else:
             log_std = th.clamp(self.log_std(latent_pi), np.log(self.min_std), LOG_STD_MAX)  # type: ignore[operator]
-        return self.mu(latent_pi), log_std, {}
+        return self.mu(latent_pi), log_std
+
+    def action_log_prob_from_features(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """
+        ``action_log_prob`` from the features extractor's output, for features computed once and reused.
+
+        :param features: Output of the features extractor
+        :return: Sampled actions (reparameterised) and their log probabilities
+        """
+        return self.action_dist.log_prob_from_params(*self.dist_params_from_features(features))
 
 
 class ContrastiveCritic(BaseModel):
@@ -228,14 +245,27 @@ class ContrastiveCritic(BaseModel):
         """
         return self.phi_from_features(self.state_features(obs), actions)
 
+    def goal_features(self, goals: PyTorchObs) -> th.Tensor:
+        """
+        :param goals: Observations holding the key of ``goal_space`` (other keys are ignored)
+        :return: The goal's features, input of ``psi``
+        """
+        goals = {key: goals[key] for key in self.goal_space.spaces}  # type: ignore[index]
+        return self.psi_extractor(preprocess_obs(goals, self.goal_space, normalize_images=self.normalize_images))
+
+    def psi_from_features(self, goal_features: th.Tensor) -> th.Tensor:
+        """
+        :param goal_features: Output of ``goal_features``
+        :return: ``(n_critics, B, repr_dim)`` goal representations
+        """
+        return self._represent(self.psi_heads, goal_features)
+
     def psi(self, goals: PyTorchObs) -> th.Tensor:
         """
         :param goals: Observations holding the key of ``goal_space`` (other keys are ignored)
         :return: ``(n_critics, B, repr_dim)`` goal representations
         """
-        goals = {key: goals[key] for key in self.goal_space.spaces}  # type: ignore[index]
-        features = self.psi_extractor(preprocess_obs(goals, self.goal_space, normalize_images=self.normalize_images))
-        return self._represent(self.psi_heads, features)
+        return self.psi_from_features(self.goal_features(goals))
 
     def logits(self, phi: th.Tensor, psi: th.Tensor, pairwise: bool = True) -> th.Tensor:
         """
@@ -269,6 +299,29 @@ class ContrastiveCritic(BaseModel):
         return data
 
 
+class CriticFeatures(BaseFeaturesExtractor):
+    """
+    The actor's features extractor when it reads the critic's encoders (as DrQ and SAC-AE do): the critic's
+    state features (``phi``'s extractor) and goal features (``psi``'s), detached, so that only the critic's
+    loss trains the encoders. The critic is held without being registered: its parameters stay out of the
+    actor's parameters, optimiser and state dict.
+
+    :param observation_space: The actor's space (the state keys and the goal key)
+    :param critic: The critic whose extractors it reads
+    """
+
+    def __init__(self, observation_space: spaces.Dict, critic: "ContrastiveCritic"):
+        super().__init__(observation_space, critic.phi_extractor.features_dim + critic.psi_extractor.features_dim)
+        object.__setattr__(self, "critic", critic)
+
+    def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
+        critic: ContrastiveCritic = self.critic  # type: ignore[assignment]
+        state = {key: observations[key] for key in critic.observation_space.spaces}  # type: ignore[union-attr]
+        goal = {key: observations[key] for key in critic.goal_space.spaces}  # type: ignore[union-attr]
+        with th.no_grad():
+            return th.cat([critic.phi_extractor(state), critic.psi_extractor(goal)], dim=1)
+
+
 class ContrastivePolicy(BasePolicy):
     """
     Policy of contrastive RL: the two-tower critic and the goal-conditioned actor.
@@ -298,6 +351,9 @@ class ContrastivePolicy(BasePolicy):
     :param final_layer_init: Half-width of the uniform initial weights of the critic towers' output layers (zero
         biases), e.g. 1e-12 as stable contrastive RL's code (Zheng et al. 2023) starts them near zero; None keeps
         ``weight_init``'s
+    :param actor_encoder: What the actor reads: ``"own"`` (its own features extractor, e.g. CNNs on image
+        observations and goals; the paper code's image actor has its own encoder) or ``"critic"`` (the critic's
+        state and goal features, detached, as DrQ and SAC-AE; for images, half the CNN passes per update)
     :param goal_conditioned_critic: Whether ``phi`` also reads a commanded goal, ``phi(s, a, g) . psi(g_future)``
         (TD InfoNCE's critic, its code's ``networks.py``); ``ContrastiveRL`` sets it from its ``loss``
     :param actor_min_std: Smallest standard deviation of the actor's Gaussian
@@ -339,6 +395,7 @@ class ContrastivePolicy(BasePolicy):
         residual_block_size: int = 0,
         target_critic: bool = False,
         final_layer_init: float | None = None,
+        actor_encoder: str = "own",
         goal_conditioned_critic: bool = False,
         actor_min_std: float = 1e-6,
         actor_std: str = "clamp",
@@ -382,6 +439,11 @@ class ContrastivePolicy(BasePolicy):
         if final_layer_init is not None and final_layer_init < 0:
             raise ValueError(f"final_layer_init is a half-width of uniform weights: None or >= 0, got {final_layer_init}.")
         self.final_layer_init = final_layer_init
+        if actor_encoder not in ACTOR_ENCODERS:
+            raise ValueError(f"Unknown actor_encoder {actor_encoder!r}: choose one of {ACTOR_ENCODERS}.")
+        if actor_encoder == "critic" and goal_conditioned_critic:
+            raise ValueError("actor_encoder='critic' reads phi's state features, which a goal-conditioned critic mixes with its goal.")
+        self.actor_encoder = actor_encoder
         self.actor_min_std = actor_min_std
         self.actor_std = actor_std
         self.weight_init = weight_init
@@ -395,9 +457,13 @@ class ContrastivePolicy(BasePolicy):
         state_space = spaces.Dict({key: self.observation_space[key] for key in self.state_keys})
         goal_space = spaces.Dict({self.goal_key: self.observation_space[self.goal_key]})
         actor_space = spaces.Dict({**state_space.spaces, **goal_space.spaces})
-        actor_extractor = self.features_extractor_class(actor_space, **self.features_extractor_kwargs)
-        if self.goal_conditioned_critic:
-            state_space = actor_space  # phi reads the state and the commanded goal
+        # phi reads the state keys, and with a goal-conditioned critic the commanded goal too.
+        critic_space = actor_space if self.goal_conditioned_critic else state_space
+        if self.actor_encoder == "critic":  # the critic first (it holds the encoders), then the actor reading it
+            self.critic = self.make_critic(critic_space, goal_space, critic_arch)
+            actor_extractor: BaseFeaturesExtractor = CriticFeatures(actor_space, self.critic)
+        else:
+            actor_extractor = self.features_extractor_class(actor_space, **self.features_extractor_kwargs)
         self.actor = ContrastiveActor(
             actor_space,
             self.action_space,  # type: ignore[arg-type]
@@ -411,7 +477,8 @@ class ContrastivePolicy(BasePolicy):
             residual_block_size=self.residual_block_size,
             normalize_images=self.normalize_images,
         )
-        self.critic = self.make_critic(state_space, goal_space, critic_arch)
+        if self.actor_encoder == "own":
+            self.critic = self.make_critic(critic_space, goal_space, critic_arch)
         if self.weight_init == "reference":
             # The MLP heads only: image encoders keep their own (SB3's NatureCNN) initialisation.
             for head in (self.actor.latent_pi, self.actor.mu, self.actor.log_std):
@@ -425,7 +492,7 @@ class ContrastivePolicy(BasePolicy):
                 nn.init.zeros_(output.bias)
         self.critic_target: ContrastiveCritic | None = None
         if self.target_critic:
-            self.critic_target = self.make_critic(state_space, goal_space, critic_arch)
+            self.critic_target = self.make_critic(critic_space, goal_space, critic_arch)
             self.critic_target.load_state_dict(self.critic.state_dict())
             self.critic_target.set_training_mode(False)
         self.actor.optimizer = self.optimizer_class(self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
@@ -496,6 +563,7 @@ class ContrastivePolicy(BasePolicy):
             residual_block_size=self.residual_block_size,
             target_critic=self.target_critic,
             final_layer_init=self.final_layer_init,
+            actor_encoder=self.actor_encoder,
             goal_conditioned_critic=self.goal_conditioned_critic,
             actor_min_std=self.actor_min_std,
             actor_std=self.actor_std,
