@@ -123,6 +123,7 @@ class Task:
     :param agents: Agents of this task (default: the suite's)
     :param max_minutes: Wall-clock budget of each run (it stops there if ``steps`` are not reached first)
     :param checkpoint_freq: Env steps between two resumable checkpoints (None: none), for runs longer than a session
+    :param milestones: Env steps at which the report tabulates each agent's evaluation (none: no such table)
     """
 
     steps: int
@@ -133,6 +134,7 @@ class Task:
     agents: tuple[str, ...] | None = None
     max_minutes: float | None = None
     checkpoint_freq: int | None = None
+    milestones: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -267,7 +269,11 @@ SUITES = {
     # The paper's budget, 1M env steps, over several working periods (each job checkpoints every evaluation and
     # goes on with `train_eval --resume`; benchmarks/RESULTS.md, "FetchPush at 1M env steps").
     "fetch_push_1m": Suite(
-        tasks={"FetchPush-v4": Task(1_000_000, 25_000, checkpoint_freq=25_000)},
+        tasks={
+            "FetchPush-v4": Task(
+                1_000_000, 25_000, checkpoint_freq=25_000, milestones=(100_000, 250_000, 500_000, 750_000, 1_000_000)
+            )
+        },
         agents=["contrastive_rl", "sac_her_8envs_utd_1_8"],
         seeds=[0],
     ),
@@ -430,6 +436,26 @@ def _over_floor(summaries: list[dict[str, Any]], floors: dict[int, list[float]],
     return f"{first:+.2f} / {last:+.2f}{seeds}"
 
 
+def _at_milestones(summaries: list[dict[str, Any]], milestones: Iterable[int]) -> list[str]:
+    """
+    :return: For each milestone, the mean over seeds of the evaluation at that env step: any-step / final-step
+        success, time at goal and final distance to the goal ("-" where a seed has not evaluated there yet)
+    """
+    cells = []
+    for step in milestones:
+        rows = []
+        for s in summaries:
+            if step not in s["curve_timesteps"]:
+                break
+            i = s["curve_timesteps"].index(step)
+            rows.append([s[key][i] if len(s.get(key, [])) > i else np.nan for key in MILESTONE_CURVES])
+        cells.append("-" if len(rows) < len(summaries) else " / ".join(f"{v:.2f}" for v in np.mean(rows, axis=0)))
+    return cells
+
+
+MILESTONE_CURVES = ("curve_success_any", "curve_success_final", "curve_time_at_goal", "curve_final_distance")
+
+
 def write_report(suite: Suite, results: Path) -> str:
     """
     Aggregate the summaries of a suite into ``table.md`` and one ``curves_<env>.png`` per task.
@@ -442,6 +468,8 @@ def write_report(suite: Suite, results: Path) -> str:
                "wall time (s)", "env steps to 0.9 (any step)",
                "any step over the zero-action floor, first / last 5 evaluations"]  # fmt: skip
     lines = ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns)]
+    milestone_lines: list[str] = []
+    milestones = sorted({step for task in suite.tasks.values() for step in task.milestones})
     commands, machines = [], set()
     for env_id, task in suite.tasks.items():
         # Success against env steps and, where the runs recorded it, against training wall-clock seconds.
@@ -467,6 +495,8 @@ def write_report(suite: Suite, results: Path) -> str:
                 f"| {np.mean([s['train_seconds'] for s in summaries]):.0f} "
                 f"| {_steps_to(summaries, 0.9)} | {_over_floor(summaries, floors)} |"
             )
+            if task.milestones:
+                milestone_lines.append(f"| {env_id} | {agent} | " + " | ".join(_at_milestones(summaries, milestones)) + " |")
             commands.append(summaries[0].get("command", "").replace(f"{ROOT}/", ""))
             machines.update(s["machine"] for s in summaries if "machine" in s)
             # Runs stopped by a wall-clock budget evaluate different numbers of times: keep the common part.
@@ -491,6 +521,10 @@ def write_report(suite: Suite, results: Path) -> str:
         fig.tight_layout()
         fig.savefig(results / f"curves_{env_id.replace('/', '_')}.png", dpi=120)
         plt.close(fig)
+    if milestone_lines:
+        header = ["task", "agent", *(f"{step:,} steps" for step in milestones)]
+        lines += ["", "Any-step / final-step success / time at goal / final distance to the goal, at each milestone:", ""]
+        lines += ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header), *milestone_lines]
     if machines:
         lines += ["", "Machines: " + "; ".join(sorted(machines))]
     if any(commands):

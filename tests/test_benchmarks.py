@@ -9,7 +9,7 @@ import pytest
 import torch as th
 
 from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, evaluate_strings, load_hyperparams, make_action_noise
-from benchmarks.suite import AGENTS, RESULTS, SUITES, Job, Suite, Task, launch, suite_jobs, write_report
+from benchmarks.suite import AGENTS, MILESTONE_CURVES, RESULTS, SUITES, Job, Suite, Task, launch, suite_jobs, write_report
 from benchmarks.train_eval import make_envs, parse_overrides, train_eval
 from benchmarks.zero_action import zero_action_success
 from sb3_contrastive import ContrastiveRL
@@ -196,3 +196,18 @@ def test_every_agents_command_reads_back_its_settings(agent):
     """A job's --set holds its settings as train_eval reads them back, activation classes included (JAXGCRL's SiLU)."""
     command = Job("FetchPush-v4", agent, 0, Task(100, 50), RESULTS / "unused").command()
     assert evaluate_strings(parse_overrides(command[command.index("--set") + 1 :])) == AGENTS[agent][1]
+
+
+def test_report_tabulates_each_agent_at_its_milestones(tmp_path):
+    suite = Suite({"FetchPush-v4": Task(300, 100, milestones=(100, 300))}, ["contrastive_rl"], [0, 1])
+    for seed, steps in ((0, [100, 200, 300]), (1, [100, 200])):  # seed 1 has not reached 300 steps yet
+        run = tmp_path / "FetchPush-v4" / "contrastive_rl" / f"seed_{seed}"
+        run.mkdir(parents=True)
+        curve = {key: [0.1 * (seed + 1) * i for i in range(1, len(steps) + 1)] for key in MILESTONE_CURVES}
+        summary = {"seed": seed, "steps": steps[-1], "success_final": 0.0, "success_any": 0.0, "train_seconds": 1.0,
+                   "curve_timesteps": steps, **curve}  # fmt: skip
+        (run / "summary.json").write_text(json.dumps(summary))
+    table = write_report(suite, tmp_path)
+    row = next(line for line in table.splitlines() if line.startswith("| FetchPush-v4 | contrastive_rl |") and "/" in line)
+    # At 100 steps: the means of seed 0's 0.1 and seed 1's 0.2 for every metric; at 300 only seed 0 has evaluated.
+    assert row.split("|")[3:5] == [" 0.15 / 0.15 / 0.15 / 0.15 ", " - "]
