@@ -75,6 +75,15 @@ ABLATION_AGENTS: dict[str, dict[str, Any]] = {
     **{f"contrastive_rl_{name}": merge_settings(PREVIOUS_DEFAULTS, detail) for name, detail in REFERENCE_DETAILS.items()},
     "contrastive_rl_reference": merge_settings(PREVIOUS_DEFAULTS, *REFERENCE_DETAILS.values()),
 }
+# JAXGCRL's choices undone one at a time: which of them keeps the policy at the goal (benchmarks/RESULTS.md, "reach
+# and stay").
+JAXGCRL_ABLATIONS: dict[str, dict[str, Any]] = {
+    "dot": {"policy_kwargs": {"energy": "dot"}},
+    "relu": {"policy_kwargs": {"activation_fn": nn.ReLU}},
+    "nce": {"loss": "nce"},
+    "random_goals": {"random_goal_fraction": 0.5},
+    "alpha0": {"ent_coef": 0.0},
+}
 # Agent name -> (algorithm of benchmarks.hyperparams.ALGORITHMS, hyperparameter overrides); policy_kwargs
 # overrides are merged into the yaml's (train_eval).
 AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
@@ -105,6 +114,10 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     # The later contrastive-RL recipes (sb3_contrastive.crl.JAXGCRL and STABLE_CRL; TD InfoNCE is the loss above).
     # STABLE_CRL runs at each task's own width: its 4 x 1024 towers take ~60x the arithmetic of [64, 64] per update.
     "contrastive_rl_jaxgcrl": ("contrastive_rl", JAXGCRL),
+    **{
+        f"contrastive_rl_jaxgcrl_{name}": ("contrastive_rl", merge_settings(JAXGCRL, change))
+        for name, change in JAXGCRL_ABLATIONS.items()
+    },
     "contrastive_rl_stable": (
         "contrastive_rl",
         {**STABLE_CRL, "policy_kwargs": {k: v for k, v in STABLE_CRL["policy_kwargs"].items() if k != "net_arch"}},
@@ -286,6 +299,13 @@ SUITES = {
         },
         agents=["contrastive_rl", "contrastive_rl_td_infonce", "contrastive_rl_jaxgcrl", "contrastive_rl_stable", "sac_her"],
         seeds=[0, 1, 2],
+    ),
+    # JAXGCRL stays at the goal on PointReach where the defaults drift off it: its choices undone one at a time
+    # (the full recipe's runs are the ladder's).
+    "reach_and_stay": Suite(
+        tasks={"sb3_contrastive/PointReach-v0": Task(10_000, 1_000, eval_episodes=30)},
+        agents=[f"contrastive_rl_jaxgcrl_{name}" for name in JAXGCRL_ABLATIONS],
+        seeds=[0, 1],
     ),
 }
 
