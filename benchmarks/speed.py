@@ -28,8 +28,8 @@ import gymnasium_robotics
 import numpy as np
 import torch as th
 from stable_baselines3 import SAC, HerReplayBuffer
-from torch.utils.flop_counter import FlopCounterMode
 from stable_baselines3.common.base_class import BaseAlgorithm
+from torch.utils.flop_counter import FlopCounterMode
 
 from sb3_contrastive import ContrastiveRL
 
@@ -98,16 +98,19 @@ def matmul_flops_per_second(size: int = 1024, repeats: int = 20) -> float:
     return 2 * size**3 / (1 / timed(lambda: a @ b, repeats))
 
 
-def gradient_step_cost(model: ContrastiveRL, batch_size: int = 256, repeats: int = 5) -> dict[str, float]:
+def gradient_step_cost(
+    model: ContrastiveRL, flops_per_second: float, batch_size: int = 256, repeats: int = 5
+) -> dict[str, float]:
     """
     :param model: A model whose buffer holds finished episodes
+    :param flops_per_second: The floor's arithmetic rate (``matmul_flops_per_second``)
     :return: GFLOP of one gradient step, its milliseconds (mean of ``repeats``) and its floor in milliseconds
     """
     with FlopCounterMode(display=False) as counter:
         model.train(gradient_steps=1, batch_size=batch_size)
     flops = counter.get_total_flops()
     ms = 1000 / timed(lambda: model.train(gradient_steps=1, batch_size=batch_size), repeats)
-    return {"gflop": flops / 1e9, "ms": ms, "floor_ms": 1000 * flops / matmul_flops_per_second()}
+    return {"gflop": flops / 1e9, "ms": ms, "floor_ms": 1000 * flops / flops_per_second}
 
 
 def update_costs() -> dict[str, dict[str, float]]:
@@ -125,12 +128,11 @@ def update_costs() -> dict[str, dict[str, float]]:
             for encoder in ("own", "critic")
         },
     }
-    costs = {}
-    for name, model in models.items():
+    for model in models.values():
         model.learn(1_000)
         model.train(gradient_steps=2, batch_size=256)  # warm-up
-        costs[name] = gradient_step_cost(model)
-    return costs
+    rate = matmul_flops_per_second()  # once, so that every floor is on the same scale
+    return {name: gradient_step_cost(model, rate) for name, model in models.items()}
 
 
 def main() -> None:

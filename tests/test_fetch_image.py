@@ -155,7 +155,8 @@ def test_compute_reward_batch_equals_per_sample_through_wrappers(task):
     # Without infos (SB3's HER passes empty ones) and channels first (as SB3 stores images), the positions behind
     # the images the env returned give the same rewards.
     np.testing.assert_array_equal(compute_reward(achieved, desired, None), batch)
-    np.testing.assert_array_equal(compute_reward(achieved.transpose(0, 3, 1, 2), desired.transpose(0, 3, 1, 2), [{}] * 50), batch)
+    first = achieved.transpose(0, 3, 1, 2), desired.transpose(0, 3, 1, 2)
+    np.testing.assert_array_equal(compute_reward(*first, [{}] * 50), batch)
     # A relabelled goal, another image the env returned, is scored by the position behind it, not as the old goal.
     other, other_info = env.reset(seed=2)
     expected = sparse_reward(infos[0]["achieved_position"], other_info["desired_position"], 0.05)

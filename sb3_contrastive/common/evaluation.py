@@ -4,7 +4,7 @@ final distance to it, with SB3's evaluate_policy.
 """
 
 import time
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -112,7 +112,11 @@ class GoalEvalCallback(EvalCallback):
 
     _restored: dict[str, list] | None = None
     # SuccessTracker.summary() keys, logged as eval/<scalar name> and kept as <history key> in history()
-    METRICS = {"success_any": "success_any", "time_at_goal": "time_at_goal", "final_distance": "final_goal_distance"}
+    METRICS: ClassVar[dict[str, str]] = {
+        "success_any": "success_any",
+        "time_at_goal": "time_at_goal",
+        "final_distance": "final_goal_distance",
+    }
 
     def _init_callback(self) -> None:
         super()._init_callback()

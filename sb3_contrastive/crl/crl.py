@@ -267,7 +267,9 @@ class ContrastiveRL(OffPolicyAlgorithm):
 
         if isinstance(self.target_entropy, str):
             if not re.fullmatch(r"auto(_[0-9.]+)?", self.target_entropy):
-                raise ValueError(f"target_entropy must be a float, 'auto' or 'auto_<k>' (-k dim(a)), got {self.target_entropy!r}.")
+                raise ValueError(
+                    f"target_entropy must be a float, 'auto' or 'auto_<k>' (-k dim(a)), got {self.target_entropy!r}."
+                )
             per_dim = float(self.target_entropy.split("_")[1]) if "_" in self.target_entropy else 1.0
             self.target_entropy = -per_dim * float(np.prod(self.action_space.shape))  # type: ignore[arg-type]
         self.target_entropy = float(self.target_entropy)

@@ -442,7 +442,10 @@ class ContrastivePolicy(BasePolicy):
         if actor_encoder not in ACTOR_ENCODERS:
             raise ValueError(f"Unknown actor_encoder {actor_encoder!r}: choose one of {ACTOR_ENCODERS}.")
         if actor_encoder == "critic" and goal_conditioned_critic:
-            raise ValueError("actor_encoder='critic' reads phi's state features, which a goal-conditioned critic mixes with its goal.")
+            raise ValueError(
+                "actor_encoder='critic' reads phi's state features, which a goal-conditioned critic mixes with its goal: "
+                "use actor_encoder='own' with goal_conditioned_critic."
+            )
         self.actor_encoder = actor_encoder
         self.actor_min_std = actor_min_std
         self.actor_std = actor_std

@@ -259,7 +259,10 @@ def reward_from_info(achieved_goal: np.ndarray, desired_goal: np.ndarray, info: 
         )
     batch_shape = achieved_goal.shape[:-3]
     n_pairs = int(np.prod(batch_shape))
-    infos = [info or {}] * n_pairs if info is None or isinstance(info, dict) else np.asarray(info, dtype=object).ravel().tolist()
+    if info is None or isinstance(info, dict):
+        infos = [info or {}] * n_pairs
+    else:
+        infos = np.asarray(info, dtype=object).ravel().tolist()
     if len(infos) != n_pairs or not all(isinstance(item, dict) for item in infos):
         raise ValueError(
             f"compute_reward takes None, one info dict, or one dict per pair of images, and got {len(infos)} items for "
