@@ -32,15 +32,19 @@ FetchPush-v4:
   train_freq: 16
   gradient_steps: 32
 
+# Slide and pick-and-place take push's goal choice, the whole state (the block-only goal stayed at the zero-action
+# rate on push: benchmarks/RESULTS.md, "FetchPush"); not measured on these two tasks.
 FetchSlide-v4:
   n_timesteps: !!float 1e6
   policy: 'MultiInputPolicy'
   monitor_kwargs: "dict(info_keywords=('is_success',))"
+  env_wrapper: sb3_contrastive.envs.state_goals.FetchStateGoal
 
 FetchPickAndPlace-v4:
   n_timesteps: !!float 1e6
   policy: 'MultiInputPolicy'
   monitor_kwargs: "dict(info_keywords=('is_success',))"
+  env_wrapper: sb3_contrastive.envs.state_goals.FetchStateGoal
 
 # Image Fetch (64x64 camera images; the goal is an image of the scene at the goal). Image-task settings
 # of Table 2: train-collect interval 64 and a learned entropy coefficient, towards the paper code's target
