@@ -290,8 +290,9 @@ SUITES = {
         agents=["contrastive_rl", "sac_her_8envs_utd_1_8"],
         seeds=[0],
     ),
-    # Learning per env step (benchmarks/RESULTS.md, "ladder"): the shipped defaults, TD InfoNCE and the later
-    # recipes, with SAC + HER (rl-zoo's reach entry) as the reference on every rung.
+    # Learning per env step (benchmarks/RESULTS.md, "Learning per env step"): the yaml entries, TD InfoNCE and the
+    # later recipes, with SAC + HER (rl-zoo's reach entry) as the reference on every rung. The committed
+    # contrastive_rl rows ran the entries of before 2026-12-18, the paper's binary NCE; the entries now hold JAXGCRL.
     "ladder": Suite(
         tasks={
             "sb3_contrastive/PointReach-v0": Task(10_000, 1_000, eval_episodes=30),

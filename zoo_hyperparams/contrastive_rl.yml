@@ -13,10 +13,16 @@ FetchReach-v4:
   # 10,000 random steps (Table 2) would spend a third of this budget on a task that random
   # exploration already covers: the arm learns from its first episodes.
   learning_starts: 1000
-  # With alpha = 0 (Table 2, state tasks) the actor's std collapses and success swung between
-  # 0.76 and 1.0 late in training (seeds 0-2, benchmarks/RESULTS.md); a learned alpha
-  # (target entropy -dim(a)) kept it at 1.0 on the worst seed.
+  # JaxGCRL's recipe (sb3_contrastive.crl.JAXGCRL): on the ladder (benchmarks/RESULTS.md, "Learning per env
+  # step", 3 seeds) it reached 0.9 any-step success at 3,667 env steps, against 4,667 for the paper's binary NCE
+  # and 4,333 for SAC + HER. Its learned alpha (target -0.5 dim(a)) also keeps the actor's std from collapsing,
+  # which made alpha = 0 swing between 0.76 and 1.0 late in training.
+  loss: 'cpc'
+  logsumexp_coef: 0.1
   ent_coef: 'auto'
+  target_entropy: 'auto_0.5'
+  random_goal_fraction: 0.0
+  policy_kwargs: "dict(energy='l2', activation_fn=nn.SiLU)"
 
 FetchPush-v4:
   n_timesteps: !!float 1e6
@@ -71,7 +77,14 @@ sb3_contrastive/PointReach-v0:
   monitor_kwargs: "dict(info_keywords=('is_success',))"
   learning_starts: 1000
   batch_size: 128
-  policy_kwargs: "dict(net_arch=[64, 64], repr_dim=16)"
+  # JaxGCRL's recipe, as FetchReach's: final-step success 1.00 at 10k env steps on 3 seeds, where the paper's
+  # binary NCE reaches the goal and drifts off it (0.52 final-step, 0.78 any-step; RESULTS.md, "Learning per env step").
+  loss: 'cpc'
+  logsumexp_coef: 0.1
+  ent_coef: 'auto'
+  target_entropy: 'auto_0.5'
+  random_goal_fraction: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64], repr_dim=16, energy='l2', activation_fn=nn.SiLU)"
 
 # The point mazes (state: fast checks; image: the paper's point Spiral11x11 task). 100-step episodes.
 sb3_contrastive/PointSpiral11x11-v0: &point_maze
