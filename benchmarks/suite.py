@@ -118,6 +118,18 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
         f"contrastive_rl_jaxgcrl_{name}": ("contrastive_rl", merge_settings(JAXGCRL, change))
         for name, change in JAXGCRL_ABLATIONS.items()
     },
+    # The paper's binary NCE as the reach entries held it before they took JAXGCRL, with JaxGCRL's energy alone.
+    "contrastive_rl_nce_l2": (
+        "contrastive_rl",
+        {
+            "loss": "nce",
+            "logsumexp_coef": 0.01,
+            "ent_coef": 0.0,
+            "target_entropy": "auto",
+            "random_goal_fraction": 0.5,
+            "policy_kwargs": {"energy": "l2", "activation_fn": nn.ReLU},
+        },
+    ),
     "contrastive_rl_stable": (
         "contrastive_rl",
         {**STABLE_CRL, "policy_kwargs": {k: v for k, v in STABLE_CRL["policy_kwargs"].items() if k != "net_arch"}},
@@ -305,7 +317,7 @@ SUITES = {
     # (the full recipe's runs are the ladder's).
     "reach_and_stay": Suite(
         tasks={"sb3_contrastive/PointReach-v0": Task(10_000, 1_000, eval_episodes=30)},
-        agents=[f"contrastive_rl_jaxgcrl_{name}" for name in JAXGCRL_ABLATIONS],
+        agents=[*(f"contrastive_rl_jaxgcrl_{name}" for name in JAXGCRL_ABLATIONS), "contrastive_rl_nce_l2"],
         seeds=[0, 1],
     ),
 }
