@@ -309,15 +309,16 @@ SUITES = {
             "sb3_contrastive/SawyerPushStateGoal-v0": Task(2_000_000, 10_000, max_minutes=30, agents=("contrastive_rl",)),
             "sb3_contrastive/SawyerBinStateGoal-v0": Task(2_000_000, 10_000, max_minutes=40, agents=("contrastive_rl",)),
         },
-        agents=["contrastive_rl", "sac_her", "td3_her"],
+        # The paper's other two agents (the model-based baseline and online GCBC) joined later, at the same budget.
+        agents=["contrastive_rl", "sac_her", "td3_her", "model_based", "gcbc"],
         seeds=[0, 1],
     ),
     # FetchPush at the issue's full budget (60 minutes a run, two side by side): ContrastiveRL's shipped entry
     # against SAC + HER and TD3 + HER at their better update-to-data ratio (benchmarks/RESULTS.md, "FetchPush in
-    # 60 minutes").
+    # 60 minutes"), and the paper's other two agents (the model-based baseline and online GCBC, run later).
     "fetch_push_60": Suite(
         tasks={"FetchPush-v4": Task(4_000_000, 10_000, max_minutes=60)},
-        agents=["contrastive_rl", "sac_her_utd_1_8", "sac_her_zoo_push_utd_1_8", "td3_her_utd_1_8"],
+        agents=["contrastive_rl", "sac_her_utd_1_8", "sac_her_zoo_push_utd_1_8", "td3_her_utd_1_8", "model_based", "gcbc"],
         seeds=[0, 1, 2],
     ),
     # The paper's budget, 1M env steps, over several working periods (each job checkpoints every evaluation and
