@@ -107,6 +107,10 @@ SAC_HER_8ENVS_UTD_1_8: dict[str, Any] = {
     "gamma": 0.95,
     "learning_rate": 1e-3,
 }
+# The paper's binary NCE with JaxGCRL's -L2 energy alone (the reach-and-stay fix measured on PointReach).
+NCE_L2 = merge_settings(PAPER_NCE, {"policy_kwargs": {"energy": "l2"}})
+# Goals that command the target at rest: the env's declared velocity entries joined to the goal and commanded to zero.
+AT_REST_GOAL = "sb3_contrastive.envs.state_goals.AtRestGoal"
 # The contrastive objectives besides the default's NCE (the model-based baseline's density is its own agent).
 OTHER_CONTRASTIVE_LOSSES = [loss for loss in CRITIC_LOSSES if loss not in ("nce", "model_based")]
 # Agent name -> (algorithm of benchmarks.hyperparams.ALGORITHMS, hyperparameter overrides); policy_kwargs
@@ -143,7 +147,12 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
         for name, change in JAXGCRL_ABLATIONS.items()
     },
     # The paper's binary NCE as the reach entries held it before they took JAXGCRL, with JaxGCRL's energy alone.
-    "contrastive_rl_nce_l2": ("contrastive_rl", merge_settings(PAPER_NCE, {"policy_kwargs": {"energy": "l2"}})),
+    "contrastive_rl_nce_l2": ("contrastive_rl", NCE_L2),
+    # Reach and stay: the same three with a goal that says "at rest" (the env's declared velocities commanded to zero).
+    **{
+        f"{name}_at_rest": ("contrastive_rl", merge_settings(overrides, {"env_wrapper": AT_REST_GOAL}))
+        for name, overrides in (("contrastive_rl", {}), ("contrastive_rl_nce_l2", NCE_L2), ("contrastive_rl_jaxgcrl", JAXGCRL))
+    },
     # F.3 (Fig. 10): the actor loss's goals, each row's own future goal, a random goal, or either at even odds.
     **{
         f"contrastive_rl_actor_goals_{name}": (
@@ -394,7 +403,12 @@ SUITES = {
                 15_000,
                 1_000,
                 eval_episodes=30,
-                agents=("contrastive_rl", "contrastive_rl_nce_l2", "contrastive_rl_jaxgcrl", "sac_her"),
+                agents=(
+                    *(f"{name}{goal}" for goal in ("", "_at_rest") for name in ("contrastive_rl", "contrastive_rl_nce_l2")),
+                    "contrastive_rl_jaxgcrl",
+                    "contrastive_rl_jaxgcrl_at_rest",
+                    "sac_her",
+                ),
             ),
         },
         agents=[*(f"contrastive_rl_jaxgcrl_{name}" for name in JAXGCRL_ABLATIONS), "contrastive_rl_nce_l2"],

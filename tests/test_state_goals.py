@@ -1,4 +1,4 @@
-"""Goals laid out as the paper's code lays them out: Fetch (FetchStateGoal) and sawyer (goal="state")."""
+"""Goals laid out as the paper's code lays them out: Fetch (FetchStateGoal) and sawyer (goal="state"); at-rest goals."""
 
 import gymnasium as gym
 import gymnasium_robotics
@@ -10,7 +10,7 @@ from stable_baselines3.common.env_util import make_vec_env
 import sb3_contrastive  # noqa: F401  (registers the sawyer ids)
 from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.common.evaluation import GoalDistanceInfo
-from sb3_contrastive.envs.state_goals import FetchStateGoal, StateGoalWrapper
+from sb3_contrastive.envs.state_goals import AtRestGoal, FetchStateGoal, StateGoalWrapper
 from tests.goal_envs import TINY_KWARGS
 
 gym.register_envs(gymnasium_robotics)
@@ -67,6 +67,37 @@ def test_state_goal_wrapper_refuses_slots_that_do_not_fit():
         StateGoalWrapper(gym.make("FetchPush-v4"), slice(0, 25), [slice(0, 2)], slice(3, 6))
     with pytest.raises(TypeError, match="Dict space"):
         StateGoalWrapper(gym.make("Pendulum-v1"), slice(0, 3), [slice(0, 3)], slice(0, 3))
+
+
+def test_at_rest_goal_appends_the_speeds_and_commands_zeros():
+    """ArmReach's goal, fingertip xy and the joint speeds (observation entries 4 and 5): the target at rest."""
+    plain = gym.make("sb3_contrastive/ArmReach-v0")
+    wrapped = GoalDistanceInfo(AtRestGoal(gym.make("sb3_contrastive/ArmReach-v0")))  # the speeds it declares
+    np.testing.assert_array_equal(wrapped.get_wrapper_attr("rest_indices"), [4, 5])
+    assert wrapped.observation_space["achieved_goal"].shape == wrapped.observation_space["desired_goal"].shape == (4,)
+    moving = 0
+    for step, ((obs, info), (plain_obs, plain_info)) in enumerate(zip(rollout(wrapped, 20), rollout(plain, 20), strict=True)):
+        np.testing.assert_array_equal(obs["observation"], plain_obs["observation"])
+        np.testing.assert_array_equal(obs["achieved_goal"], [*plain_obs["achieved_goal"], *plain_obs["observation"][4:6]])
+        np.testing.assert_array_equal(obs["desired_goal"], [*plain_obs["desired_goal"], 0.0, 0.0])
+        assert info["is_success"] == plain_info["is_success"]
+        distance = np.linalg.norm(plain_obs["achieved_goal"] - plain_obs["desired_goal"])
+        assert step == 0 or info["goal_distance"] == pytest.approx(distance), "measured on the position, as success is"
+        moving += bool(np.abs(obs["achieved_goal"][2:]).max() > 0.1)
+    assert moving > 10, "the speed entries vary: the rollout tests the layout"
+    # Relabelled goals (HER): the env's reward on the position, whatever the speeds of either goal.
+    achieved = np.array([[0.3, 0.2, 2.0, -1.0], [0.3, 0.2, 0.0, 0.0], [0.3, 0.2, 0.0, 0.0]], dtype=np.float32)
+    desired = np.array([[0.3, 0.24, 0.0, 0.0], [0.3, 0.24, 3.0, 3.0], [0.3, 0.26, 0.0, 0.0]], dtype=np.float32)
+    assert wrapped.unwrapped.compute_reward(achieved[:, :2], desired[:, :2], None).tolist() == [0.0, 0.0, -1.0]
+    vec_env = make_vec_env("sb3_contrastive/ArmReach-v0", wrapper_class=AtRestGoal, wrapper_kwargs={"rest_indices": [4, 5]})
+    assert vec_env.env_method("compute_reward", achieved, desired, None)[0].tolist() == [0.0, 0.0, -1.0]
+    for bad in ([], [8], [-1]):
+        with pytest.raises(ValueError, match="rest_indices"):
+            AtRestGoal(gym.make("sb3_contrastive/ArmReach-v0"), rest_indices=bad)
+    with pytest.raises(TypeError, match="Dict space"):
+        AtRestGoal(gym.make("Pendulum-v1"), rest_indices=[1])
+    with pytest.raises(ValueError, match="velocity_indices"):
+        AtRestGoal(gym.make("sb3_contrastive/PointReach-v0"))
 
 
 @pytest.mark.parametrize(("task", "hand_offset", "gripper"), [("push", 0.0, 0.5), ("bin", 0.03, 0.4)])

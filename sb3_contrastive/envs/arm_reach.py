@@ -29,6 +29,8 @@ class ArmReachEnv(gym.Env):
     """
 
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
+    # The joint speeds' entries of ``observation``: zero at rest (``sb3_contrastive.envs.state_goals.AtRestGoal``).
+    velocity_indices = (4, 5)
 
     def __init__(
         self,

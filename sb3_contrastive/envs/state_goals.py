@@ -23,6 +23,18 @@ FETCH_OBJECT = slice(3, 6)
 FETCH_REACH_DIM = 10  # FetchReach has no object: its goal is the gripper slice, already the env's own
 
 
+def goal_env_space(env: gym.Env, wrapper: str) -> spaces.Dict:
+    """
+    :param env: The env a goal wrapper wraps
+    :param wrapper: The wrapper's name, for the error
+    :return: The env's observation space, a goal env's Dict with ``observation``, ``achieved_goal`` and ``desired_goal``
+    """
+    space = env.observation_space
+    if not isinstance(space, spaces.Dict) or not {"observation", "achieved_goal", "desired_goal"} <= set(space.spaces):
+        raise TypeError(f"{wrapper} needs a goal env's Dict space (observation, achieved_goal, desired_goal), got {space}.")
+    return space
+
+
 class StateGoalWrapper(gym.ObservationWrapper):
     """
     Replace a goal env's goals by slices of its state: ``achieved_goal = observation[goal_slice]`` and
@@ -51,11 +63,7 @@ class StateGoalWrapper(gym.ObservationWrapper):
         fill: dict[int, float] | None = None,
     ):
         super().__init__(env)
-        space = env.observation_space
-        if not isinstance(space, spaces.Dict) or not {"observation", "achieved_goal", "desired_goal"} <= set(space.spaces):
-            raise TypeError(
-                f"{type(self).__name__} needs a goal env's Dict space (observation, achieved_goal, desired_goal), got {space}."
-            )
+        space = goal_env_space(env, type(self).__name__)
         state_space = space["observation"]
         goal_dim = len(range(*goal_slice.indices(state_space.shape[0])))
         target_dim = space["desired_goal"].shape[0]
@@ -70,9 +78,7 @@ class StateGoalWrapper(gym.ObservationWrapper):
             float(env.get_wrapper_attr("distance_threshold")) if distance_threshold is None else distance_threshold
         )
         goal_space = spaces.Box(-np.inf, np.inf, shape=(goal_dim,), dtype=state_space.dtype)
-        self.observation_space = spaces.Dict(
-            {**space.spaces, "achieved_goal": goal_space, "desired_goal": goal_space}  # type: ignore[union-attr]
-        )
+        self.observation_space = spaces.Dict({**space.spaces, "achieved_goal": goal_space, "desired_goal": goal_space})
 
     def commanded_goal(self, target: np.ndarray) -> np.ndarray:
         """
@@ -118,3 +124,58 @@ class FetchStateGoal(StateGoalWrapper):
             super().__init__(env, FETCH_GRIPPER, [FETCH_GRIPPER], FETCH_GRIPPER)
         else:
             super().__init__(env, slice(0, state_dim), [FETCH_GRIPPER, FETCH_OBJECT], FETCH_OBJECT)
+
+
+class AtRestGoal(gym.ObservationWrapper):
+    """
+    Goals that say "be at the target, at rest": both goals get state entries that must be zero there (velocities,
+    typically), the achieved goal ``observation[rest_indices]`` after the env's own achieved goal, the commanded goal
+    zeros after the env's target. The paper code's Fetch goals (``FetchStateGoal``) command zero velocities in the same
+    way; with a position-only goal, a state that passes through the target at speed is as good a future goal as one
+    that stays there.
+
+    Success is unchanged (``info["is_success"]`` from the env); ``compute_reward`` scores the env's own goal part
+    with the env's ``compute_reward``, so that reward-based relabelling (HER) scores a goal as the env would.
+
+    :param env: A goal env with ``observation``, ``achieved_goal`` and ``desired_goal`` vectors
+    :param rest_indices: Entries of ``observation`` that are zero at the commanded goal (default: the env's
+        ``velocity_indices``, which ``sb3_contrastive/ArmReach-v0`` declares: its joint speeds, entries 4 and 5)
+    """
+
+    def __init__(self, env: gym.Env, rest_indices: Sequence[int] | None = None):
+        super().__init__(env)
+        space = goal_env_space(env, type(self).__name__)
+        if rest_indices is None:
+            try:
+                rest_indices = env.get_wrapper_attr("velocity_indices")
+            except AttributeError:
+                raise ValueError(
+                    f"{env} declares no velocity_indices: pass AtRestGoal the observation entries that are zero at rest."
+                ) from None
+        state_dim, target_dim = space["observation"].shape[0], space["desired_goal"].shape[0]
+        self.rest_indices = np.asarray(rest_indices, dtype=np.int64).reshape(-1)
+        if len(self.rest_indices) == 0 or self.rest_indices.min() < 0 or self.rest_indices.max() >= state_dim:
+            raise ValueError(
+                f"rest_indices {list(rest_indices)} must be a non-empty list of entries of the {state_dim}-d observation."
+            )
+        # The env's own goal part, as StateGoalWrapper names it: GoalDistanceInfo measures the distance over it.
+        self.success_slot = slice(0, target_dim)
+        goal_space = spaces.Box(-np.inf, np.inf, shape=(target_dim + len(self.rest_indices),), dtype=np.float32)
+        self.observation_space = spaces.Dict({**space.spaces, "achieved_goal": goal_space, "desired_goal": goal_space})
+
+    def observation(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        rest = observation["observation"][self.rest_indices]
+        return {
+            **observation,
+            "achieved_goal": np.concatenate([observation["achieved_goal"], rest]).astype(np.float32),
+            "desired_goal": np.concatenate([observation["desired_goal"], np.zeros_like(rest)]).astype(np.float32),
+        }
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        """
+        :return: The env's reward for the env's own goal part of both goals, vectorised over leading axes
+        """
+        achieved, desired = np.asarray(achieved_goal), np.asarray(desired_goal)
+        return self.env.get_wrapper_attr("compute_reward")(
+            achieved[..., self.success_slot], desired[..., self.success_slot], info
+        )
