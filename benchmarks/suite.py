@@ -109,8 +109,14 @@ SAC_HER_8ENVS_UTD_1_8: dict[str, Any] = {
 }
 # The paper's binary NCE with JaxGCRL's -L2 energy alone (the reach-and-stay fix measured on PointReach).
 NCE_L2 = merge_settings(PAPER_NCE, {"policy_kwargs": {"energy": "l2"}})
-# Goals that command the target at rest: the env's declared velocity entries joined to the goal and commanded to zero.
-AT_REST_GOAL = "sb3_contrastive.envs.state_goals.AtRestGoal"
+# Reach and stay, the candidate causes beyond the critic's energy, each one change to a recipe: goals that
+# command the target at rest (the env's declared velocities joined to the goal, zero in the commanded goal), and a
+# shorter horizon (gamma 0.9: ~10 steps of a 50-step episode instead of nearly all of it).
+REACH_AND_STAY_CHANGES: dict[str, dict[str, Any]] = {
+    "at_rest": {"env_wrapper": "sb3_contrastive.envs.state_goals.AtRestGoal"},
+    "gamma_0_9": {"gamma": 0.9},
+}
+REACH_AND_STAY_RECIPES = {"contrastive_rl": {}, "contrastive_rl_nce_l2": NCE_L2, "contrastive_rl_jaxgcrl": JAXGCRL}
 # The contrastive objectives besides the default's NCE (the model-based baseline's density is its own agent).
 OTHER_CONTRASTIVE_LOSSES = [loss for loss in CRITIC_LOSSES if loss not in ("nce", "model_based")]
 # Agent name -> (algorithm of benchmarks.hyperparams.ALGORITHMS, hyperparameter overrides); policy_kwargs
@@ -148,10 +154,10 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     },
     # The paper's binary NCE as the reach entries held it before they took JAXGCRL, with JaxGCRL's energy alone.
     "contrastive_rl_nce_l2": ("contrastive_rl", NCE_L2),
-    # Reach and stay: the same three with a goal that says "at rest" (the env's declared velocities commanded to zero).
     **{
-        f"{name}_at_rest": ("contrastive_rl", merge_settings(overrides, {"env_wrapper": AT_REST_GOAL}))
-        for name, overrides in (("contrastive_rl", {}), ("contrastive_rl_nce_l2", NCE_L2), ("contrastive_rl_jaxgcrl", JAXGCRL))
+        f"{name}_{change_name}": ("contrastive_rl", merge_settings(recipe, change))
+        for name, recipe in REACH_AND_STAY_RECIPES.items()
+        for change_name, change in REACH_AND_STAY_CHANGES.items()
     },
     # F.3 (Fig. 10): the actor loss's goals, each row's own future goal, a random goal, or either at even odds.
     **{
@@ -404,9 +410,11 @@ SUITES = {
                 1_000,
                 eval_episodes=30,
                 agents=(
-                    *(f"{name}{goal}" for goal in ("", "_at_rest") for name in ("contrastive_rl", "contrastive_rl_nce_l2")),
-                    "contrastive_rl_jaxgcrl",
-                    "contrastive_rl_jaxgcrl_at_rest",
+                    *(
+                        f"{name}{change}"
+                        for name in REACH_AND_STAY_RECIPES
+                        for change in ("", *(f"_{change}" for change in REACH_AND_STAY_CHANGES))
+                    ),
                     "sac_her",
                 ),
             ),
