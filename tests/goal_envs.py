@@ -69,6 +69,41 @@ class RingEnv(gym.Env):
         )
 
 
+class ImageRingEnv(RingEnv):
+    """
+    ``RingEnv`` whose goals are 64x64 RGB images: state ``k`` lights the band of columns ``[12 k, 12 k + 12)``, so an
+    image's mean over a band is that state's share of it. The observation stays the one-hot state.
+    """
+
+    BAND = 12
+
+    def __init__(self, **kwargs: Any):
+        super().__init__(**kwargs)
+        assert self.n_states * self.BAND <= 64
+        image = spaces.Box(0, 255, shape=(64, 64, 3), dtype=np.uint8)
+        self.observation_space = spaces.Dict(
+            {"observation": self.observation_space["observation"], "achieved_goal": image, "desired_goal": image}
+        )
+
+    def image(self, state: int) -> np.ndarray:
+        """:return: The goal image of ``state``"""
+        image = np.zeros((64, 64, 3), dtype=np.uint8)
+        image[:, self.BAND * state : self.BAND * (state + 1)] = 255
+        return image
+
+    def band_means(self, images: np.ndarray) -> np.ndarray:
+        """:return: ``(..., n_states)`` each band's mean over ``(..., 64, 64, 3)`` images, in the images' units"""
+        bands = images[..., : self.BAND * self.n_states, :].reshape(*images.shape[:-2], self.n_states, self.BAND, 3)
+        return bands.mean(axis=(-4, -2, -1))
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        obs = super()._obs()
+        return {**obs, "achieved_goal": self.image(self._state), "desired_goal": self.image(self._goal)}
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        return (self.band_means(achieved_goal).argmax(-1) == self.band_means(desired_goal).argmax(-1)).astype(np.float32) - 1
+
+
 def random_policy_success(env_id: str, n_episodes: int) -> tuple[float, float]:
     """
     :return: Success of uniformly random actions at any step and at the final step, over episodes

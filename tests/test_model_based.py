@@ -4,10 +4,16 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from gymnasium.wrappers import TimeLimit
 
 from sb3_contrastive import ContrastiveRL
-from sb3_contrastive.crl.policies import DENSITY_COMPONENTS, FutureStateModel
+from sb3_contrastive.common.decoders import ImageDecoder
+from sb3_contrastive.crl.policies import DENSITY_COMPONENTS, FutureImageModel, FutureStateModel
 from tests.conftest import FAST, make_point_env
+from tests.goal_envs import ImageRingEnv
+
+# A decoder of the paper's shape at a few channels, so that the tests run in seconds.
+SMALL_DECODER = (32, 16, 8, 4)
 
 
 def mixture_log_density(weight_logits: np.ndarray, means: np.ndarray, stds: np.ndarray, goal: np.ndarray) -> float:
@@ -64,3 +70,67 @@ def test_model_based_settings_are_checked():
         FutureStateModel(
             spaces.Dict({"observation": spaces.Box(-1, 1, shape=(4,))}), spaces.Box(-1, 1, shape=(2,)), image_goals, [8]
         )
+
+
+def test_image_log_density_is_a_gaussian_per_pixel_around_the_drawn_image():
+    """``L[n, i, j] = sum_p log N(g_jp; mean_ip, std_n)``, with row i's decoded image as the mean; both forms agree."""
+    goal_space = spaces.Dict({"desired_goal": spaces.Box(0, 255, shape=(3, 64, 64), dtype=np.uint8)})
+    state_space = spaces.Dict({"observation": spaces.Box(-1, 1, shape=(4,))})
+    critic = FutureImageModel(
+        state_space, spaces.Box(-1, 1, shape=(2,)), goal_space, [16], repr_dim=8, decoder_channels=SMALL_DECODER, n_critics=2
+    )
+    generator = th.Generator().manual_seed(0)
+    phi = critic.phi({"observation": th.randn(4, 4, generator=generator)}, th.rand(4, 2, generator=generator) * 2 - 1)
+    goals = th.randint(0, 256, (4, 3, 64, 64), generator=generator, dtype=th.uint8)
+    psi = critic.psi({"desired_goal": goals})
+    assert phi.shape == (2, 4, 8) and psi.shape == (2, 4, 3 * 64 * 64) and psi.max() <= 1.0
+    logits = critic.logits(phi, psi).detach().numpy()
+    # The pairwise form expands the square, which costs float32 a few digits of the sums' thousands.
+    diagonal = th.as_tensor(logits).diagonal(dim1=1, dim2=2)
+    th.testing.assert_close(critic.logits(phi, psi, pairwise=False), diagonal, rtol=1e-5, atol=0)
+    means = critic.mean_goal(phi).detach().numpy()
+    assert means.shape == (2, 4, 3, 64, 64) and 0 <= means.min() and means.max() <= 1
+    stds = critic.log_std().exp().detach().numpy()
+    assert ((critic.min_std <= stds) & (stds <= np.exp(2))).all()
+    pixels = goals.numpy().reshape(4, -1) / 255.0
+    for n in range(2):
+        for i in range(4):
+            for j in range(4):
+                gaussians = -0.5 * ((pixels[j] - means[n, i].ravel()) / stds[n]) ** 2 - np.log(np.sqrt(2 * np.pi) * stds[n])
+                np.testing.assert_allclose(logits[n, i, j], gaussians.sum(), rtol=1e-4)
+
+
+def test_decoder_draws_64x64_images_and_its_first_layer_is_the_transposed_convolution():
+    decoder = ImageDecoder(8, 3, SMALL_DECODER)
+    latent = th.randn(2, 5, 8)
+    images = decoder(latent)
+    assert images.shape == (2, 5, 3, 64, 64)
+    # The matrix product on the 1x1 map gives the numbers of the transposed convolution it stands for.
+    by_convolution = decoder.deconv(decoder.dense(latent.reshape(10, 8))[:, :, None, None])
+    th.testing.assert_close(images.reshape(10, 3, 64, 64), by_convolution)
+    with pytest.raises(ValueError, match="4 numbers"):
+        ImageDecoder(8, 3, (16, 8))
+
+
+def test_model_based_takes_the_image_model_for_image_goals_and_its_zip_keeps_it(tmp_path):
+    policy_kwargs = {"decoder_channels": SMALL_DECODER, "net_arch": [32]}
+    env = TimeLimit(ImageRingEnv(), 20)
+    model = ContrastiveRL("MultiInputPolicy", env, loss="model_based", seed=0, **{**FAST, "policy_kwargs": policy_kwargs})
+    model.learn(300)
+    assert isinstance(model.critic, FutureImageModel) and model.critic.decoder_channels == SMALL_DECODER
+    obs = model.env.reset()
+    obs = {key: th.as_tensor(value) for key, value in obs.items()}
+    actions = th.zeros(1, 1)
+    before = model.critic.logits(model.critic.phi(obs, actions), model.critic.psi(obs))
+    model.save(tmp_path / "model_based_images")
+    loaded = ContrastiveRL.load(tmp_path / "model_based_images")
+    assert isinstance(loaded.critic, FutureImageModel) and loaded.policy.decoder_channels == SMALL_DECODER
+    th.testing.assert_close(loaded.critic.logits(loaded.critic.phi(obs, actions), loaded.critic.psi(obs)), before)
+
+
+def test_image_model_settings_are_checked():
+    state_space = spaces.Dict({"observation": spaces.Box(-1, 1, shape=(4,))})
+    for shape in [(3, 32, 32), (64, 64, 3)]:  # another size; channels last (SB3 transposes before the policy)
+        goal_space = spaces.Dict({"desired_goal": spaces.Box(0, 255, shape=shape, dtype=np.uint8)})
+        with pytest.raises(ValueError, match="64x64"):
+            FutureImageModel(state_space, spaces.Box(-1, 1, shape=(2,)), goal_space, [8])

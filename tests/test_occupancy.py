@@ -7,12 +7,16 @@ from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.utils import ConstantSchedule
 
 from sb3_contrastive import ContrastiveRL
-from tests.goal_envs import RingEnv
+from tests.goal_envs import ImageRingEnv, RingEnv
 
 GAMMA, BATCH = 0.5, 256
 # 20,000 transitions leave the rarest (s, a, g) cells (ratio 0.18) with ~70 positives each, so their
 # log-ratio carries ~0.15 of sampling noise: the bounds are on the mean and the worst cell.
 MEAN_TOL, MAX_TOL = 0.15, 0.5
+# The image model's band means are probabilities, each cell fit from ~2,000 transitions of its (s, a): measured at
+# batch 64 and SHORT's steps over seeds 0-2, mean error <= 0.024 and worst cell <= 0.070. The bounds leave room for
+# other seeds and still reject the action-blind occupancy (0.10 away on average).
+IMAGE_MEAN_TOL, IMAGE_MAX_TOL = 0.04, 0.12
 SHORT = (1_000, 750)  # enough gradient steps for every objective but binary NCE (see train_critic)
 
 
@@ -51,12 +55,14 @@ def train_critic(
     steps: tuple[int, int] = (2_000, 1_500),
     gamma: float = GAMMA,
     seed: int = 0,
+    batch_size: int = BATCH,
     **kwargs,
 ) -> tuple[ContrastiveRL, RingEnv]:
     """
     :param steps: Gradient steps at the learning rate 1e-3, then at 1e-4. Binary NCE needs the default (measured
         at (1_500, 1_000): mean error 0.68); the other objectives are well inside the bounds at (1_000, 750), over
         seeds 0-2: mean error <= 0.08 (bound 0.15), worst cell <= 0.25 (bound 0.5).
+    :param batch_size: Batch of every gradient step (the contrastive objectives' logit shifts are read at ``BATCH``)
     """
     env = RingEnv() if env is None else env
     model = ContrastiveRL(
@@ -64,7 +70,7 @@ def train_critic(
         TimeLimit(env, max_episode_steps=100),
         learning_rate=1e-3,
         gamma=gamma,
-        batch_size=BATCH,
+        batch_size=batch_size,
         learning_starts=10**9,  # every action uniform: the fixed behaviour policy whose occupancy we know
         loss=loss,
         seed=seed,
@@ -72,9 +78,9 @@ def train_critic(
         **{"policy_kwargs": dict(net_arch=[64, 64], repr_dim=16), **kwargs},
     )
     model.learn(n_transitions)
-    model.train(gradient_steps=steps[0], batch_size=BATCH)
+    model.train(gradient_steps=steps[0], batch_size=batch_size)
     model.lr_schedule = ConstantSchedule(1e-4)  # anneal, so that the critic settles at the optimum
-    model.train(gradient_steps=steps[1], batch_size=BATCH)
+    model.train(gradient_steps=steps[1], batch_size=batch_size)
     return model, env
 
 
@@ -194,6 +200,30 @@ def test_model_based_density_recovers_discounted_future_distribution():
     assert error.mean() < MEAN_TOL and error.max() < MAX_TOL, np.round(error, 2)
     action_blind = np.log(np.exp(log_occupancy).mean(0, keepdims=True))
     assert np.abs(action_blind - log_occupancy).mean() > MEAN_TOL
+
+
+@pytest.mark.slow
+def test_model_based_image_decoder_draws_the_discounted_future_image():
+    """
+    With image goals the model-based baseline's Gaussian pixels fit, by maximum likelihood, the mean of the future
+    images: on the image ring each band's mean is its state's strictly-future occupancy, and the columns that no
+    state lights stay dark. The random policy's occupancy, which averages the two actions, is rejected by the bounds.
+    """
+    # A decoder of the paper's shape at a few channels, and a smaller batch: the transposed convolutions are slow on CPU.
+    policy_kwargs = dict(net_arch=[64, 64], repr_dim=16, decoder_channels=(32, 16, 8, 4))
+    model, env = train_critic("model_based", ImageRingEnv(), steps=SHORT, batch_size=64, policy_kwargs=policy_kwargs)
+    occupancy = np.exp(true_log_ratio(env)) / env.n_states
+    drawn = np.zeros_like(occupancy)
+    with th.no_grad():
+        for index, action in enumerate((0.5, -0.5)):
+            phi = model.critic.phi({"observation": th.eye(env.n_states)}, th.full((env.n_states, 1), action))
+            images = model.critic.mean_goal(phi)[0].permute(0, 2, 3, 1).numpy()  # channels last, as the env draws
+            drawn[index] = env.band_means(images)
+            assert images[:, :, env.BAND * env.n_states :].mean() < 0.05  # measured <= 0.014
+    error = np.abs(drawn - occupancy)
+    assert error.mean() < IMAGE_MEAN_TOL and error.max() < IMAGE_MAX_TOL, np.round(error, 3)
+    action_blind = occupancy.mean(0, keepdims=True)
+    assert np.abs(action_blind - occupancy).mean() > IMAGE_MEAN_TOL
 
 
 def test_tolerance_tells_the_ratio_from_other_occupancies():

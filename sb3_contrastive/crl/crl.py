@@ -484,7 +484,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
         self.logger.record("train/ent_coef", th.stack(ent_coefs).mean().item())
         if logits is None:  # the model-based critic: the last batch's matrix, for the same statistics
             with th.no_grad():
-                logits = self.critic.logits(phi, psi)
+                logits = self.critic.logits(phi.detach(), psi)
         self._record_logits(logits.detach())
 
     def _train_behaviour_cloning(self, gradient_steps: int, batch_size: int) -> None:

@@ -8,12 +8,19 @@ import torch as th
 import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.policies import BaseModel, BasePolicy
-from stable_baselines3.common.preprocessing import get_action_dim, preprocess_obs
+from stable_baselines3.common.preprocessing import (
+    get_action_dim,
+    get_flattened_obs_dim,
+    is_image_space,
+    is_image_space_channels_first,
+    preprocess_obs,
+)
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor, get_actor_critic_arch
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.sac.policies import LOG_STD_MAX, Actor
 from torch import nn
 
+from sb3_contrastive.common.decoders import HA_SCHMIDHUBER_CHANNELS, IMAGE_SIZE, ImageDecoder
 from sb3_contrastive.common.energies import ENERGIES, energy
 from sb3_contrastive.common.spaces import ACHIEVED_GOAL_KEY, GOAL_KEY, STATE_KEYS, check_goal_env_spaces
 from sb3_contrastive.common.towers import create_tower
@@ -207,7 +214,7 @@ class ContrastiveCritic(BaseModel):
         # A parameter of the critic, so that its optimiser trains it and its state dict saves it.
         self.log_temperature = nn.Parameter(th.tensor(float(np.log(initial_temperature)))) if energy == "cosine" else None
         self.phi_extractor = self.make_features_extractor()
-        self.psi_extractor = features_extractor_class(goal_space, **self.features_extractor_kwargs)
+        self.psi_extractor = self._make_psi_extractor()
         tower_kwargs = dict(
             activation_fn=activation_fn,
             layer_norm=layer_norm,
@@ -219,6 +226,10 @@ class ContrastiveCritic(BaseModel):
             create_tower(phi_input_dim, repr_dim, net_arch, **tower_kwargs) for _ in range(n_critics)
         )
         self.psi_heads = self._make_psi_heads(repr_dim, net_arch, tower_kwargs)
+
+    def _make_psi_extractor(self) -> BaseFeaturesExtractor:
+        """:return: The features extractor of the goal, input of the ``psi`` towers"""
+        return self.features_extractor_class(self.goal_space, **self.features_extractor_kwargs)
 
     def _make_psi_heads(self, repr_dim: int, net_arch: list[int], tower_kwargs: dict[str, Any]) -> nn.ModuleList:
         """:return: One ``psi`` tower per critic, from the goal's features to ``repr_dim``"""
@@ -307,17 +318,51 @@ class ContrastiveCritic(BaseModel):
         return data
 
 
-class FutureStateModel(ContrastiveCritic):
+class GoalItself(BaseFeaturesExtractor):
     """
-    The paper's model-based baseline (its section 5.1): a density model of the discounted future-goal
-    distribution, fit by maximum likelihood to the buffer's future goals, whose log-density
-    ``f(s, a, g) = log p(s_t+ = g | s, a)`` is the critic that the actor maximises.
+    The goal itself, flattened (``preprocess_obs`` has scaled images to [0, 1]): what a density over the goal reads.
 
-    The paper names neither the density family nor its parameters. Here it is a mixture of ``n_components``
-    diagonal Gaussians over the goal vector, so that a multimodal future fits; ``phi(s, a)`` holds the mixture's
-    parameters (``n_components * (1 + 2 * goal_dim)`` numbers: weight logits, means, log standard deviations),
-    and ``psi(g)`` is the goal itself. Its output grows with the goal's dimension, which is the paper's point
-    about this baseline; image goals are not modelled.
+    :param goal_space: Dict space holding the single goal key
+    """
+
+    def __init__(self, goal_space: spaces.Dict):
+        (goal,) = goal_space.spaces.values()
+        super().__init__(goal_space, get_flattened_obs_dim(goal))
+
+    def forward(self, goals: dict[str, th.Tensor]) -> th.Tensor:
+        (goal,) = goals.values()
+        return goal.flatten(1)
+
+
+class GoalDensityModel(ContrastiveCritic):
+    """
+    The paper's model-based baseline (its section 5.1): a density model of the discounted future-goal distribution,
+    fit by maximum likelihood to the buffer's future goals, whose log-density ``f(s, a, g) = log p(s_t+ = g | s, a)``
+    is the critic that the actor maximises. ``phi(s, a)`` parametrises the density and ``psi(g)`` is the goal itself;
+    subclasses give the density's family, in ``logits``.
+    """
+
+    def _make_psi_extractor(self) -> BaseFeaturesExtractor:
+        return GoalItself(self.goal_space)
+
+    def _make_psi_heads(self, repr_dim: int, net_arch: list[int], tower_kwargs: dict[str, Any]) -> nn.ModuleList:
+        return nn.ModuleList()  # psi is the goal itself
+
+    def psi_from_features(self, goal_features: th.Tensor) -> th.Tensor:
+        """
+        :param goal_features: Output of ``goal_features`` (the flattened goal)
+        :return: ``(n_critics, B, goal_dim)``: the goal, once per critic
+        """
+        return goal_features.expand(self.n_critics, *goal_features.shape)
+
+
+class FutureStateModel(GoalDensityModel):
+    """
+    The model-based baseline for vector goals. The paper names neither the density family nor its parameters. Here
+    it is a mixture of ``n_components`` diagonal Gaussians over the goal vector, so that a multimodal future fits;
+    ``phi(s, a)`` holds the mixture's parameters (``n_components * (1 + 2 * goal_dim)`` numbers: weight logits,
+    means, log standard deviations). Its output grows with the goal's dimension, which is the paper's point about
+    this baseline. Image goals have ``FutureImageModel``.
 
     :param observation_space: Dict space of the state keys that feed ``phi``
     :param action_space: Action space
@@ -348,9 +393,9 @@ class FutureStateModel(ContrastiveCritic):
             or not 0 < min_std < np.exp(LOG_STD_MAX)
         ):
             raise ValueError(
-                f"The model-based critic is a mixture of n_components >= 1 Gaussians of min_std in (0, e^2) over flat goal "
-                f"vectors, got n_components={n_components}, min_std={min_std} and a goal space {goal}: use a contrastive "
-                "loss for image goals."
+                f"The model-based critic of vector goals is a mixture of n_components >= 1 Gaussians of min_std in "
+                f"(0, e^2), got n_components={n_components}, min_std={min_std} and a goal space {goal}: image goals "
+                "take FutureImageModel."
             )
         super().__init__(
             observation_space, action_space, goal_space, net_arch, repr_dim=n_components * (1 + 2 * goal.shape[0]), **kwargs
@@ -358,16 +403,6 @@ class FutureStateModel(ContrastiveCritic):
         self.n_components = n_components
         self.min_std = min_std
         self.goal_dim = goal.shape[0]
-
-    def _make_psi_heads(self, repr_dim: int, net_arch: list[int], tower_kwargs: dict[str, Any]) -> nn.ModuleList:
-        return nn.ModuleList()  # psi is the goal itself
-
-    def psi_from_features(self, goal_features: th.Tensor) -> th.Tensor:
-        """
-        :param goal_features: Output of ``goal_features`` (the flattened goal)
-        :return: ``(n_critics, B, goal_dim)``: the goal, once per critic
-        """
-        return goal_features.expand(self.n_critics, *goal_features.shape)
 
     def density(self, phi: th.Tensor) -> th.distributions.MixtureSameFamily:
         """
@@ -399,6 +434,93 @@ class FutureStateModel(ContrastiveCritic):
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(n_components=self.n_components, min_std=self.min_std)
+        return data
+
+
+class FutureImageModel(GoalDensityModel):
+    """
+    The model-based baseline for image goals: ``phi(s, a)`` is a latent that Ha and Schmidhuber's decoder (the
+    paper's Table 2) draws as the future image's pixel means, and the density is a Gaussian per pixel around them,
+    of one learned standard deviation per critic. Its maximum likelihood fit draws the mean of the discounted future
+    images and their mean squared error from it, so ``log p(g | s, a)`` is ``-|g - mean(s, a)|^2 / (2 std^2)`` up
+    to a constant: a decoder that predicts the future image, as the paper's baseline does.
+
+    :param observation_space: Dict space of the state keys that feed ``phi``
+    :param action_space: Action space
+    :param goal_space: Dict space holding the single goal key, a channels-first 64x64 image (SB3 transposes
+        channels-last images before the policy sees them)
+    :param net_arch: Hidden layer sizes of each ``phi`` tower
+    :param repr_dim: Size of the latent ``phi(s, a)`` that the decoder reads (Ha and Schmidhuber's is 32)
+    :param min_std: Smallest standard deviation of a pixel, in [0, 1] units (the largest is ``exp(2)``)
+    :param decoder_channels: The decoder's dense width and first three channel counts (``ImageDecoder``)
+    :param kwargs: The other arguments of ``ContrastiveCritic`` (the energy and representation options do not apply)
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        action_space: spaces.Box,
+        goal_space: spaces.Dict,
+        net_arch: list[int],
+        repr_dim: int = 64,
+        min_std: float = 0.01,
+        decoder_channels: Sequence[int] = HA_SCHMIDHUBER_CHANNELS,
+        **kwargs: Any,
+    ):
+        (goal,) = goal_space.spaces.values()
+        if (
+            not (is_image_space(goal) and is_image_space_channels_first(goal))
+            or goal.shape[1:] != (IMAGE_SIZE, IMAGE_SIZE)
+            or not kwargs.get("normalize_images", True)
+            or not 0 < min_std < np.exp(LOG_STD_MAX)
+        ):
+            raise ValueError(
+                f"The model-based critic of image goals draws channels-first {IMAGE_SIZE}x{IMAGE_SIZE} images in [0, 1] "
+                f"with a pixel std of min_std in (0, e^2), got a goal space {goal}, min_std={min_std} and "
+                f"normalize_images={kwargs.get('normalize_images', True)}: render the goals at {IMAGE_SIZE}x{IMAGE_SIZE} "
+                "and keep normalize_images=True."
+            )
+        super().__init__(observation_space, action_space, goal_space, net_arch, repr_dim=repr_dim, **kwargs)
+        self.repr_dim = repr_dim
+        self.min_std = min_std
+        self.decoder_channels = tuple(decoder_channels)
+        self.decoders = nn.ModuleList(
+            ImageDecoder(repr_dim, goal.shape[0], self.decoder_channels) for _ in range(self.n_critics)
+        )
+        # Each critic's pixel std, before the smooth squash into [min_std, e^2] (as FutureStateModel's components').
+        self.raw_log_std = nn.Parameter(th.zeros(self.n_critics))
+
+    def mean_goal(self, phi: th.Tensor) -> th.Tensor:
+        """
+        :param phi: ``(n_critics, B, repr_dim)`` latents
+        :return: ``(n_critics, B, C, 64, 64)`` the future image's pixel means in [0, 1], by each critic
+        """
+        return th.stack([decoder(latent) for decoder, latent in zip(self.decoders, phi, strict=True)])
+
+    def log_std(self) -> th.Tensor:
+        """:return: ``(n_critics,)`` each critic's log pixel std"""
+        log_min = float(np.log(self.min_std))
+        return log_min + (LOG_STD_MAX - log_min) * th.sigmoid(self.raw_log_std)
+
+    def logits(self, phi: th.Tensor, psi: th.Tensor, pairwise: bool = True) -> th.Tensor:
+        """
+        :param phi: ``(n_critics, B, repr_dim)`` latents of each row
+        :param psi: ``(n_critics, B, C * 64 * 64)`` goal images in [0, 1], flattened
+        :param pairwise: If True, every row's density at every goal; else row ``i`` at goal ``i`` only
+        :return: ``(n_critics, B, B)`` log-densities ``L[n, i, j] = log p_n(g_j | s_i, a_i)``, or their diagonal
+        """
+        means = self.mean_goal(phi).flatten(2)
+        if pairwise:  # |g - m|^2 as |g|^2 + |m|^2 - 2 m.g: B x B pairs without a B x B x pixels tensor
+            squared = psi.square().sum(-1)[:, None] + means.square().sum(-1)[..., None] - 2 * means @ psi.transpose(1, 2)
+            squared = squared.clamp(min=0.0)
+        else:
+            squared = (psi - means).square().sum(-1)
+        log_std = self.log_std().reshape(-1, *[1] * (squared.dim() - 1))
+        return -0.5 * squared * th.exp(-2 * log_std) - means.shape[-1] * (log_std + 0.5 * np.log(2 * np.pi))
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(repr_dim=self.repr_dim, min_std=self.min_std, decoder_channels=self.decoder_channels)
         return data
 
 
@@ -460,9 +582,12 @@ class ContrastivePolicy(BasePolicy):
     :param goal_conditioned_critic: Whether ``phi`` also reads a commanded goal, ``phi(s, a, g) . psi(g_future)``
         (TD InfoNCE's critic, its code's ``networks.py``); ``ContrastiveRL`` sets it from its ``loss``
     :param density_components: 0 for the contrastive critic; ``k > 0`` for the model-based baseline's density critic,
-        a mixture of ``k`` Gaussians over the goal (``FutureStateModel``); ``ContrastiveRL`` sets it from its ``loss``
+        a mixture of ``k`` Gaussians over a vector goal (``FutureStateModel``), or for an image goal a decoder of the
+        future image with one pixel std and no mixture (``FutureImageModel``); ``ContrastiveRL`` sets it from its ``loss``
     :param density_min_std: Smallest standard deviation of those Gaussians, in the goal's units (0.01: a fifth of
-        the 5 cm success radius of the fetch and sawyer tasks, ours; the paper gives none)
+        the 5 cm success radius of the fetch and sawyer tasks, ours; the paper gives none), or of a pixel in [0, 1]
+    :param decoder_channels: The image decoder's dense width and first three channel counts (Ha and Schmidhuber's by
+        default; ``ImageDecoder``), for ``FutureImageModel``
     :param actor_min_std: Smallest standard deviation of the actor's Gaussian
     :param actor_std: How the actor's std is made: ``"softplus"`` (the paper's code) or ``"clamp"`` (SAC's
         clamped ``exp``). The default here is the one of models saved before the option; ``ContrastiveRL``
@@ -506,6 +631,7 @@ class ContrastivePolicy(BasePolicy):
         goal_conditioned_critic: bool = False,
         density_components: int = 0,
         density_min_std: float = 0.01,
+        decoder_channels: Sequence[int] = HA_SCHMIDHUBER_CHANNELS,
         actor_min_std: float = 1e-6,
         actor_std: str = "clamp",
         weight_init: str = "torch",
@@ -547,6 +673,7 @@ class ContrastivePolicy(BasePolicy):
         self.goal_conditioned_critic = goal_conditioned_critic
         self.density_components = density_components
         self.density_min_std = density_min_std
+        self.decoder_channels = tuple(decoder_channels)
         if final_layer_init is not None and final_layer_init < 0:
             raise ValueError(f"final_layer_init is a half-width of uniform weights: None or >= 0, got {final_layer_init}.")
         self.final_layer_init = final_layer_init
@@ -621,11 +748,14 @@ class ContrastivePolicy(BasePolicy):
         :return: A new critic with this policy's settings
         """
         # The density's output size follows from the goal (FutureStateModel); the contrastive towers' is repr_dim.
-        kind, own = (
-            (FutureStateModel, {"n_components": self.density_components, "min_std": self.density_min_std})
-            if self.density_components
-            else (ContrastiveCritic, {"repr_dim": self.repr_dim})
-        )
+        (goal,) = goal_space.spaces.values()
+        if not self.density_components:
+            kind, own = ContrastiveCritic, {"repr_dim": self.repr_dim}
+        elif is_image_space(goal):
+            kind = FutureImageModel
+            own = {"repr_dim": self.repr_dim, "min_std": self.density_min_std, "decoder_channels": self.decoder_channels}
+        else:
+            kind, own = FutureStateModel, {"n_components": self.density_components, "min_std": self.density_min_std}
         return kind(
             state_space,
             self.action_space,  # type: ignore[arg-type]
@@ -687,6 +817,7 @@ class ContrastivePolicy(BasePolicy):
             goal_conditioned_critic=self.goal_conditioned_critic,
             density_components=self.density_components,
             density_min_std=self.density_min_std,
+            decoder_channels=self.decoder_channels,
             actor_min_std=self.actor_min_std,
             actor_std=self.actor_std,
             weight_init=self.weight_init,
