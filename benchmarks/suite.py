@@ -117,6 +117,9 @@ REACH_AND_STAY_CHANGES: dict[str, dict[str, Any]] = {
     "gamma_0_9": {"gamma": 0.9},
 }
 REACH_AND_STAY_RECIPES = {"contrastive_rl": {}, "contrastive_rl_nce_l2": NCE_L2, "contrastive_rl_jaxgcrl": JAXGCRL}
+# JAXGCRL's choices undone one at a time, and the -L2 energy alone (PointReach's fix).
+REACH_AND_STAY_ABLATIONS = (*(f"contrastive_rl_jaxgcrl_{name}" for name in JAXGCRL_ABLATIONS), "contrastive_rl_nce_l2")
+REACH_AND_STAY_SHORT_HORIZON = ("contrastive_rl_nce_l2_gamma_0_9", "contrastive_rl_jaxgcrl_gamma_0_9")
 # The contrastive objectives besides the default's NCE (the model-based baseline's density is its own agent).
 OTHER_CONTRASTIVE_LOSSES = [loss for loss in CRITIC_LOSSES if loss not in ("nce", "model_based")]
 # Agent name -> (algorithm of benchmarks.hyperparams.ALGORITHMS, hyperparameter overrides); policy_kwargs
@@ -372,7 +375,8 @@ SUITES = {
     ),
     # Learning per env step (benchmarks/RESULTS.md, "Learning per env step"): the yaml entries, TD InfoNCE and the
     # later recipes, with SAC + HER (rl-zoo's reach entry) as the reference on every rung. The committed
-    # contrastive_rl rows ran the entries of before 2026-12-18, the paper's binary NCE; the entries now hold JAXGCRL.
+    # contrastive_rl rows ran the entries of before 2026-12-18, the paper's binary NCE; the entries now hold JAXGCRL,
+    # and since 2026-12-19 the reach entries' gamma 0.9 (reach_and_stay).
     "ladder": Suite(
         tasks={
             "sb3_contrastive/PointReach-v0": Task(10_000, 1_000, eval_episodes=30),
@@ -399,12 +403,20 @@ SUITES = {
         seeds=[0, 1, 2],
     ),
     # JAXGCRL stays at the goal on PointReach where the defaults drift off it: its choices undone one at a time
-    # (the full recipe's runs are the ladder's).
+    # (the full recipe's runs are the ladder's). The committed PointReach and FetchReach rows ran at gamma 0.99; the
+    # two yaml entries took gamma 0.9 after them (so there the *_gamma_0_9 agents are now the entries' gamma).
     # On ArmReach, a reaching task of our own (torque control: staying takes braking), the fix measured on PointReach
     # (the -L2 energy) against the paper's NCE, the full JAXGCRL recipe and SAC + HER, at the issue's 15k env steps.
     "reach_and_stay": Suite(
         tasks={
-            "sb3_contrastive/PointReach-v0": Task(10_000, 1_000, eval_episodes=30),
+            "sb3_contrastive/PointReach-v0": Task(
+                10_000, 1_000, eval_episodes=30, agents=(*REACH_AND_STAY_ABLATIONS, *REACH_AND_STAY_SHORT_HORIZON)
+            ),
+            # The shorter horizon, which lifted both -L2 recipes on ArmReach, on the other two reach tasks: FetchReach
+            # at the ladder's rung (its JAXGCRL rows are the ladder's; the -L2 energy had none).
+            "FetchReach-v4": Task(
+                8_000, 1_000, eval_episodes=30, agents=("contrastive_rl_nce_l2", *REACH_AND_STAY_SHORT_HORIZON)
+            ),
             "sb3_contrastive/ArmReach-v0": Task(
                 15_000,
                 1_000,
@@ -419,7 +431,7 @@ SUITES = {
                 ),
             ),
         },
-        agents=[*(f"contrastive_rl_jaxgcrl_{name}" for name in JAXGCRL_ABLATIONS), "contrastive_rl_nce_l2"],
+        agents=list(REACH_AND_STAY_ABLATIONS),
         seeds=[0, 1],
     ),
 }

@@ -23,6 +23,10 @@ FetchReach-v4:
   target_entropy: 'auto_0.5'
   random_goal_fraction: 0.0
   policy_kwargs: "dict(energy='l2', activation_fn=nn.SiLU)"
+  # A reach horizon: future goals ~10 steps ahead, so that passing through the goal scores less than staying. On
+  # the reach-and-stay suite (RESULTS.md, "Reach and stay", 2 seeds) it kept FetchReach at 1.00 final-step success
+  # and 0.9 at 3,000-4,000 env steps, time at goal 0.96 -> 0.97, and took the held-out ArmReach from 0.53 to 0.75.
+  gamma: 0.9
 
 FetchPush-v4:
   n_timesteps: !!float 1e6
@@ -85,6 +89,8 @@ sb3_contrastive/PointReach-v0:
   target_entropy: 'auto_0.5'
   random_goal_fraction: 0.0
   policy_kwargs: "dict(net_arch=[64, 64], repr_dim=16, energy='l2', activation_fn=nn.SiLU)"
+  # FetchReach's reach horizon: time at goal 0.81 -> 0.83, 0.9 final-step success at 2,000 env steps on both seeds.
+  gamma: 0.9
 
 # A reaching task of our own, held out from the recipe choices: the paper's binary NCE at PointReach's sizes, so that
 # the reach-and-stay suite compares the recipes on it from the package defaults (RESULTS.md, "Reach and stay").
