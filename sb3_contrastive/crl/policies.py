@@ -318,6 +318,17 @@ class ContrastiveCritic(BaseModel):
         return data
 
 
+def bounded_log_std(raw: th.Tensor, min_std: float) -> th.Tensor:
+    """
+    :param raw: Unbounded network outputs
+    :param min_std: The smallest standard deviation
+    :return: Log standard deviations in ``[log min_std, LOG_STD_MAX]``, a smooth squash so that the gradient never
+        dies at either bound
+    """
+    log_min = float(np.log(min_std))
+    return log_min + (LOG_STD_MAX - log_min) * th.sigmoid(raw)
+
+
 class GoalItself(BaseFeaturesExtractor):
     """
     The goal itself, flattened (``preprocess_obs`` has scaled images to [0, 1]): what a density over the goal reads.
@@ -412,9 +423,7 @@ class FutureStateModel(GoalDensityModel):
         size = self.n_components * self.goal_dim
         logits, means, log_stds = phi.split([self.n_components, size, size], dim=-1)
         shape = (*phi.shape[:-1], self.n_components, self.goal_dim)
-        # A smooth squash into the bounds, so that the gradient never dies at either.
-        log_min = float(np.log(self.min_std))
-        log_stds = log_min + (LOG_STD_MAX - log_min) * th.sigmoid(log_stds.reshape(shape))
+        log_stds = bounded_log_std(log_stds.reshape(shape), self.min_std)
         normal = th.distributions.Normal(means.reshape(shape), log_stds.exp(), validate_args=False)
         components = th.distributions.Independent(normal, 1, validate_args=False)
         weights = th.distributions.Categorical(logits=logits, validate_args=False)
@@ -487,7 +496,7 @@ class FutureImageModel(GoalDensityModel):
         self.decoders = nn.ModuleList(
             ImageDecoder(repr_dim, goal.shape[0], self.decoder_channels) for _ in range(self.n_critics)
         )
-        # Each critic's pixel std, before the smooth squash into [min_std, e^2] (as FutureStateModel's components').
+        # Each critic's pixel std, before bounded_log_std (as FutureStateModel's components').
         self.raw_log_std = nn.Parameter(th.zeros(self.n_critics))
 
     def mean_goal(self, phi: th.Tensor) -> th.Tensor:
@@ -499,8 +508,7 @@ class FutureImageModel(GoalDensityModel):
 
     def log_std(self) -> th.Tensor:
         """:return: ``(n_critics,)`` each critic's log pixel std"""
-        log_min = float(np.log(self.min_std))
-        return log_min + (LOG_STD_MAX - log_min) * th.sigmoid(self.raw_log_std)
+        return bounded_log_std(self.raw_log_std, self.min_std)
 
     def logits(self, phi: th.Tensor, psi: th.Tensor, pairwise: bool = True) -> th.Tensor:
         """
