@@ -48,6 +48,27 @@ def test_yaml_strings_naming_our_classes_resolve(tmp_path):
         *QUICK, cwd=tmp_path)
 
 
+# The paper's other agents through rl_zoo3's -params (docs: RL Baselines3 Zoo): online GCBC and the model-based baseline.
+OTHER_AGENTS = {
+    "gcbc": ["bc_coef:1.0", "random_goal_fraction:0.0", "double_actor_batch:False", "ent_coef:0.0"],
+    "model_based": ["loss:'model_based'"],
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("agent", list(OTHER_AGENTS))
+def test_the_papers_other_agents_train_through_the_zoo(tmp_path, agent):
+    from sb3_contrastive import ContrastiveRL
+    from sb3_contrastive.crl.policies import FutureStateModel
+
+    env_id = "sb3_contrastive/PointReach-v0"
+    zoo("train", "--algo", "contrastive_rl", "--env", env_id, "-conf", str(CONF), "-n", "150", "-f", "logs", "--seed", "0",
+        *QUICK, *OTHER_AGENTS[agent], cwd=tmp_path)
+    model = ContrastiveRL.load(next((tmp_path / "logs" / "contrastive_rl").glob("*/*.zip")))
+    assert (model.bc_coef, model.loss == "model_based") == ((1.0, False) if agent == "gcbc" else (0.0, True))
+    assert isinstance(model.critic, FutureStateModel) == (agent == "model_based")
+
+
 @pytest.mark.slow
 def test_train_enjoy_and_parallel_optimize(tmp_path):
     env_id = "sb3_contrastive/PointReach-v0"
