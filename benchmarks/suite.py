@@ -11,9 +11,12 @@ own log folder, fanned out on this machine or a cluster, then aggregated into a 
     python -m benchmarks.suite goal_dimension --workers 1                     # F.2: goal dims, model-based
     python -m benchmarks.suite ladder --tasks FetchReach-v4 --agents gcbc     # some of a suite's jobs
     python -m benchmarks.suite quick --report                                 # only aggregate what has run
+    python -m benchmarks.suite image_maze --session-minutes 140 --results ~/sb3c-runs/image_maze  # over sessions
 
 Jobs write ``benchmarks/results/<suite>/<env>/<agent>/seed_<seed>`` (SB3 CSV and tensorboard logs,
-deterministic evaluations, ``summary.json``); a job whose ``summary.json`` exists is not run again.
+deterministic evaluations, ``summary.json``); a job whose run has ended is not run again. With
+``--session-minutes M`` each job trains M minutes in this launch; a job stopped there (or killed) goes on
+from its last checkpoint at the next launch of the same command (tasks with ``checkpoint_freq``).
 ``--launcher local`` runs ``--workers`` jobs at once (one torch thread each); ``ray`` submits them to a
 Ray cluster (``--ray-address``, or a local one); ``submitit`` to Slurm (or to local processes where
 there is no Slurm). Workers must see this repository at the same path (a shared file system).
@@ -40,6 +43,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from torch import nn
 
+from sb3_contrastive.common.checkpoints import latest_checkpoint
 from sb3_contrastive.crl.crl import CRITIC_LOSSES, GCBC, JAXGCRL, STABLE_CRL
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -221,6 +225,7 @@ class Suite:
 
 
 QUICK_WARMUP = {"learning_starts": 1_000}
+IMAGE_MAZE_UPDATES = {"train_freq": 64, "gradient_steps": 16, "learning_starts": 10_000}
 # The paper's budget, 1M env steps, evaluated and checkpointed every 25k, tabulated at five milestones.
 PAPER_BUDGET = Task(1_000_000, 25_000, checkpoint_freq=25_000, milestones=(100_000, 250_000, 500_000, 750_000, 1_000_000))
 SUITES = {
@@ -339,6 +344,21 @@ SUITES = {
         agents=["contrastive_rl", "sac_her_utd_1_8", "sac_her_zoo_push_utd_1_8", "td3_her_utd_1_8", "model_based", "gcbc"],
         seeds=[0, 1, 2],
     ),
+    # The paper's image maze against its state twin (benchmarks/RESULTS.md, "The image maze"): ContrastiveRL's image
+    # entry and SAC + HER's, 140 minutes a run, two side by side, checkpointed for runs that span working periods
+    # (sparsely: a checkpoint of SAC's 100k-transition image buffer is 7.4 GB, written inside the wall-clock budget).
+    # Both at 16 updates per 64 env steps instead of Table 2's 64 (a CNN update is ~0.36 s here: 4x the env steps for
+    # the same updates), after Table 2's 10,000 random steps. The state twin runs the same schedule on its own entries.
+    "image_maze": Suite(
+        tasks={
+            "sb3_contrastive/PointSpiral11x11Image-v0": Task(
+                1_000_000, 10_000, eval_episodes=30, max_minutes=140, checkpoint_freq=50_000, overrides=IMAGE_MAZE_UPDATES
+            ),
+            "sb3_contrastive/PointSpiral11x11-v0": Task(100_000, 10_000, eval_episodes=30, overrides=IMAGE_MAZE_UPDATES),
+        },
+        agents=["contrastive_rl", "sac_her"],
+        seeds=[0, 1],
+    ),
     # The paper's budget, 1M env steps, over several working periods (each job checkpoints every evaluation and
     # goes on with `train_eval --resume`; benchmarks/RESULTS.md, "FetchPush at 1M env steps").
     "fetch_push_1m": Suite(
@@ -439,15 +459,25 @@ SUITES = {
 
 @dataclass(frozen=True)
 class Job:
-    """One (task, agent, seed) run of a suite."""
+    """
+    One (task, agent, seed) run of a suite.
+
+    :param session_minutes: Training minutes of this launch of the job (None: until the run ends); a job stopped
+        there is checkpointed and the next launch goes on from it (``train_eval --session-minutes``)
+    """
 
     env_id: str
     agent: str
     seed: int
     task: Task
     out: Path
+    session_minutes: float | None = None
 
     def command(self) -> list[str]:
+        """:return: The command that goes on from the job's last checkpoint where it has one, else starts it"""
+        session = ["--session-minutes", str(self.session_minutes)] if self.session_minutes else []
+        if latest_checkpoint(self.out / "checkpoints") is not None:
+            return [sys.executable, "-m", "benchmarks.train_eval", "--resume", _from_root(self.out), *session]
         algo, overrides = AGENTS[self.agent]
         settings = [f"{key}={_python_source(value)}" for key, value in {**self.task.overrides, **overrides}.items()]
         return [
@@ -455,8 +485,15 @@ class Job:
             "--steps", str(self.task.steps), "--eval-freq", str(self.task.eval_freq),
             "--eval-episodes", str(self.task.eval_episodes), "--out", _from_root(self.out),
             *(["--max-minutes", str(self.task.max_minutes)] if self.task.max_minutes else []),
-            *(["--checkpoint-freq", str(self.task.checkpoint_freq)] if self.task.checkpoint_freq else []), "--set", *settings,
+            *(["--checkpoint-freq", str(self.task.checkpoint_freq)] if self.task.checkpoint_freq else []), *session,
+            "--set", *settings,
         ]  # fmt: skip
+
+    def complete(self) -> bool:
+        """:return: Whether the run has ended (a summary that no ``--session-minutes`` stop left resumable)"""
+        summary = self.out / "summary.json"
+        # Summaries from before train_eval recorded "complete" are of runs that ended.
+        return summary.exists() and json.loads(summary.read_text()).get("complete", True)
 
 
 def _python_source(value: Any) -> str:
@@ -473,15 +510,18 @@ def _from_root(path: Path) -> str:
     return str(path.relative_to(ROOT)) if path.is_absolute() and path.is_relative_to(ROOT) else str(path)
 
 
-def suite_jobs(suite: Suite, results: Path, seeds: Iterable[int] | None = None) -> list[Job]:
+def suite_jobs(
+    suite: Suite, results: Path, seeds: Iterable[int] | None = None, session_minutes: float | None = None
+) -> list[Job]:
     """
     :param suite: The suite
     :param results: Folder of its runs
     :param seeds: Seeds of every task (default: each task's, else the suite's)
+    :param session_minutes: Training minutes of each job in this launch (None: until its run ends)
     :return: The suite's jobs
     """
     return [
-        Job(env_id, agent, seed, task, results / env_id.replace("/", "_") / agent / f"seed_{seed}")
+        Job(env_id, agent, seed, task, results / env_id.replace("/", "_") / agent / f"seed_{seed}", session_minutes)
         for env_id, task in suite.tasks.items()
         for seed in (seeds or task.seeds or suite.seeds)
         for agent in (task.agents or suite.agents)
@@ -489,11 +529,11 @@ def suite_jobs(suite: Suite, results: Path, seeds: Iterable[int] | None = None) 
 
 
 def run_job(job: Job) -> Path:
-    """Run one job in its own process (one torch thread), unless its summary exists; return its folder."""
-    if not (job.out / "summary.json").exists():
+    """Run one job in its own process (one torch thread), unless its run has ended; return its folder."""
+    if not job.complete():
         job.out.mkdir(parents=True, exist_ok=True)
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-        with open(job.out / "stdout.log", "w") as log:
+        with open(job.out / "stdout.log", "a") as log:  # a resumed job's log goes on
             subprocess.run(job.command(), check=True, env=env, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
     return job.out
 
@@ -729,11 +769,17 @@ def main() -> None:
     parser.add_argument("--slurm-partition", default=None, help="Slurm partition of the submitit launcher")
     parser.add_argument("--report", action="store_true", help="only aggregate the runs that exist")
     parser.add_argument("--results", type=Path, default=None, help="default: benchmarks/results/<suite>")
+    parser.add_argument(
+        "--session-minutes",
+        type=float,
+        default=None,
+        help="training minutes of each job in this launch; a job stopped there goes on at the next launch",
+    )
     args = parser.parse_args()
     suite, results = SUITES[args.suite], args.results or RESULTS / args.suite
     if not args.report:
         slurm = {"slurm_partition": args.slurm_partition} if args.slurm_partition else {}
-        jobs = suite_jobs(suite, results, args.seeds)
+        jobs = suite_jobs(suite, results, args.seeds, args.session_minutes)
         for name, chosen, known in (("task", args.tasks, suite.tasks), ("agent", args.agents, {j.agent for j in jobs})):
             if chosen and not set(chosen) <= set(known):
                 parser.error(f"{args.suite} has no {name} {sorted(set(chosen) - set(known))}: choose among {sorted(known)}.")

@@ -6,7 +6,8 @@ Train one agent on one goal env with its rl-zoo hyperparameters (plus overrides)
     python -m benchmarks.train_eval --resume DIR [--session-minutes M]   # goes on from the last checkpoint
 
 ``--max-minutes`` is the training budget of the whole run; ``--session-minutes`` stops this process after M
-minutes of training with a checkpoint, so that a run longer than a working period goes on with ``--resume``.
+minutes of training with a checkpoint, so that a run longer than a working period goes on with ``--resume``
+(which repeats the run's command line, but not its ``--session-minutes``: each process is given its own).
 
 ``--algo`` is ``contrastive_rl`` (``zoo_hyperparams/contrastive_rl.yml``), ``sac_her`` or ``td3_her``
 (``benchmarks/baselines/``). Writes SB3's ``progress.csv`` and tensorboard events, ``model.zip``,
@@ -18,6 +19,7 @@ command, and the machine and load of each working period) into ``--out`` (defaul
 import argparse
 import ast
 import json
+import math
 import os
 import platform
 import shlex
@@ -173,10 +175,10 @@ def train_eval(
         model.set_logger(configure(str(out / f"resumed_at_{model.num_timesteps}"), ["csv", "tensorboard"]))
         print(f"Resuming {out} from {checkpoint} at {model.num_timesteps} env steps")
     callbacks: list[BaseCallback] = [callback]
-    budgets = [60 * max_minutes - seconds_before] if max_minutes else []
-    budgets += [60 * session_minutes] if session_minutes else []
-    if budgets:
-        callbacks.append(WallClockBudget(max(min(budgets), 1e-3), verbose=1))
+    run_budget = 60 * max_minutes - seconds_before if max_minutes else math.inf
+    session_budget = 60 * session_minutes if session_minutes else math.inf
+    if min(run_budget, session_budget) < math.inf:
+        callbacks.append(WallClockBudget(max(min(run_budget, session_budget), 1e-3), verbose=1))
     # This working period: when it started, from which env step, and the machine and its load (at its end).
     period = {"started": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "from_step": model.num_timesteps, "machine": machine()}
 
@@ -211,6 +213,9 @@ def train_eval(
         "steps": model.num_timesteps,
         "n_envs": env.num_envs,
         "max_minutes": max_minutes,
+        # Whether the run is over (its steps or its wall-clock budget spent), or only this working period (a
+        # --session-minutes stop, which --resume goes on from).
+        "complete": model.num_timesteps >= steps or session_budget >= run_budget,
         "overrides": {key: repr(value) for key, value in (overrides or {}).items()},
         "init_from": None if init_from is None else str(init_from),
         "train_seconds": round(train_seconds, 1),
@@ -280,7 +285,7 @@ def make_parser(env_id: str | None = None, description: str | None = None) -> ar
     parser.add_argument("--checkpoint-freq", type=int, default=None, help="env steps between resumable checkpoints")
     parser.add_argument("--resume", type=Path, default=None, metavar="DIR", help="continue the run of folder DIR")
     parser.add_argument(
-        "--session-minutes", type=float, default=None, help="training minutes of this process (with --resume: this one)"
+        "--session-minutes", type=float, default=None, help="training minutes of this process (--resume does not repeat it)"
     )
     parser.add_argument("--out", type=Path, default=None)
     return parser
@@ -309,8 +314,8 @@ def main(env_id: str | None = None, results_name: str | None = None, description
         session_minutes = args.session_minutes
         sys.argv = [sys.argv[0], *recorded_argv(args.resume)]
         args = parser.parse_args(sys.argv[1:])
-        args.out, resume = args.out or args.resume, True
-        args.session_minutes = session_minutes or args.session_minutes
+        # A working period's length is its own process's: --resume does not repeat the recorded one.
+        args.out, resume, args.session_minutes = args.out or args.resume, True, session_minutes
     elif args.env is None:
         parser.error("--env is required (or --resume DIR)")
     else:

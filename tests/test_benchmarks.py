@@ -89,6 +89,29 @@ def test_local_launcher_runs_each_job_in_its_own_folder_once_and_reports(tmp_pat
     assert (tmp_path / "table.md").read_text() == table and (tmp_path / "curves_sb3_contrastive_PointReach-v0.png").exists()
 
 
+@pytest.mark.slow
+def test_a_job_stopped_by_its_working_period_goes_on_at_the_next_launch(tmp_path):
+    task = Task(2_000, 500, eval_episodes=3, overrides={"learning_starts": 200, "gradient_steps": 4}, checkpoint_freq=500)
+    suite = Suite({"sb3_contrastive/PointReach-v0": task}, ["contrastive_rl"], [0])
+    [job] = suite_jobs(suite, tmp_path, session_minutes=0.01)
+    launch([job], "local", workers=1)
+    first = json.loads((job.out / "summary.json").read_text())
+    assert first["steps"] < task.steps and not first["complete"] and not job.complete()
+    [job] = suite_jobs(suite, tmp_path)
+    assert job.command()[3:5] == ["--resume", str(job.out)]
+    launch([job], "local", workers=1)
+    summary = json.loads((job.out / "summary.json").read_text())
+    # PointReach's entry collects in rollouts of 16 steps.
+    assert summary["complete"] and task.steps <= summary["steps"] < task.steps + 16
+    assert [period["from_step"] for period in summary["periods"]] == [0, first["steps"]]
+    assert summary["curve_timesteps"][: len(first["curve_timesteps"])] == first["curve_timesteps"]
+    log = (job.out / "stdout.log").read_text()
+    assert "Wall-clock budget" in log and f"Resuming {job.out}" in log, "one log, both launches"
+    stamp = (job.out / "summary.json").stat().st_mtime
+    launch([job], "local", workers=1)  # an ended run is not run again
+    assert (job.out / "summary.json").stat().st_mtime == stamp
+
+
 def test_report_pairs_each_seed_with_its_zero_action_floor(tmp_path):
     suite = Suite({"FetchPush-v4": Task(60, 10)}, ["contrastive_rl", "sac_her"], [0, 1])
     curves = {("contrastive_rl", 0): [0.1, 0.2, 0.3], ("contrastive_rl", 1): [0.0, 0.4, 0.4], ("sac_her", 0): [0.1, 0.1]}

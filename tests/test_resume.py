@@ -58,9 +58,10 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path):
 
     # A working period that ends before the budget, checkpointed where it stopped, then one that finishes.
     first = resume("--session-minutes", "0.02")
-    assert state["num_timesteps"] < first["steps"] < STEPS
+    assert state["num_timesteps"] < first["steps"] < STEPS and not first["complete"], "only the working period ended"
     assert int(latest_checkpoint(out / "checkpoints").name.split("_")[1]) == first["steps"]
     summary = resume()
+    assert summary["complete"]
     assert [p["from_step"] for p in summary["periods"]] == [0, state["num_timesteps"], first["steps"]]
     assert summary["periods"][-1]["to_step"] == summary["steps"] and "cores" in summary["periods"][0]["machine"]
     # Collection goes in rollouts of train_freq (16) steps of each of the 3 envs.
