@@ -1,11 +1,14 @@
 """Representation analyses: linear probe, critic features (ours and SAC's), t-SNE, tower transfer."""
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import SAC, HerReplayBuffer
 
+from benchmarks.analysis import write_table
 from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.common.analysis import (
     critic_features,
@@ -109,3 +112,23 @@ def test_gradient_similarity_is_the_cosine_of_the_critics_finite_difference_grad
     unit = gradients / np.linalg.norm(gradients, axis=1, keepdims=True)
     assert np.allclose(similarity, unit @ unit.T, atol=2e-2)
     assert np.allclose(np.diag(similarity), 1.0, atol=1e-5) and np.allclose(similarity, similarity.T)
+
+
+def test_analysis_table_gives_each_seed_and_the_mean_over_seeds(tmp_path):
+    for seed, (r2, similarity) in enumerate([(0.5, 0.2), (0.9, 0.6)]):
+        (tmp_path / f"seed_{seed}").mkdir()
+        run = {
+            "env": "sb3_contrastive/PointNineRooms-v0",
+            "steps": 100,
+            "seed": seed,
+            "linear_probe": {"ContrastiveRL": {"r2": r2, "mse": 1.0}},
+            "gradient_similarity_mean_off_diagonal": {"ContrastiveRL, d f / d goal": similarity},
+        }
+        (tmp_path / f"seed_{seed}" / "analysis.json").write_text(json.dumps(run))
+    table = write_table(tmp_path)
+    assert (tmp_path / "table.md").read_text() == table
+    assert "| seed 0 | seed 1 | mean |" in table
+    assert "| linear probe R^2: ContrastiveRL | 0.500 | 0.900 | 0.700 |" in table
+    assert "| gradient similarity: ContrastiveRL, d f / d goal | 0.200 | 0.600 | 0.400 |" in table
+    with pytest.raises(FileNotFoundError, match="No seed_"):
+        write_table(tmp_path / "seed_0")
