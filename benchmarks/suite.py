@@ -241,8 +241,8 @@ SUITES = {
         agents=["contrastive_rl", "sac_her", "td3_her"],
         seeds=[0, 1, 2],
     ),
-    # The paper's tasks at 1M steps (5 seeds): for a cluster. The baselines relabel goals with rewards,
-    # which image goals do not give (compute_reward needs the state), so they run on the state tasks only.
+    # The paper's tasks at 1M steps (5 seeds): for a cluster. TD3 + HER runs on the state tasks only (its yaml has
+    # no image entries); SAC + HER on every task, image goals relabelled through the image envs' compute_reward.
     "paper": Suite(
         tasks={
             **{
@@ -256,7 +256,7 @@ SUITES = {
                 ]
             },
             **{
-                env_id: Task(1_000_000, 10_000, agents=("contrastive_rl", "contrastive_rl_cpc"))
+                env_id: Task(1_000_000, 10_000, agents=("contrastive_rl", "contrastive_rl_cpc", "sac_her"))
                 for env_id in [
                     "sb3_contrastive/FetchReachImage-v0",
                     "sb3_contrastive/FetchPushImage-v0",

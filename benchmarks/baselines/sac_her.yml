@@ -41,7 +41,7 @@ FetchPush-v4: &push
   gradient_steps: 32
 sb3_contrastive/PointNineRooms-v0:
   <<: *long
-# The image mazes: the state mazes' entry without VecNormalize (SB3's CNN scales the images itself), and a buffer
+# The image tasks: the long tasks' entry without VecNormalize (SB3's CNN scales the images itself), and a buffer
 # that fits in memory: HerReplayBuffer keeps the observation and the next one of all three 64x64 image keys (74 KB
 # a transition).
 sb3_contrastive/PointSpiral11x11Image-v0: &long_image
@@ -49,6 +49,14 @@ sb3_contrastive/PointSpiral11x11Image-v0: &long_image
   normalize: False
   buffer_size: 100000
 sb3_contrastive/PointNineRoomsImage-v0:
+  <<: *long_image
+sb3_contrastive/FetchReachImage-v0:
+  <<: *long_image
+sb3_contrastive/FetchPushImage-v0:
+  <<: *long_image
+sb3_contrastive/SawyerPushImage-v0:
+  <<: *long_image
+sb3_contrastive/SawyerBinImage-v0:
   <<: *long_image
 sb3_contrastive/AntUMaze-v0:
   <<: *push
