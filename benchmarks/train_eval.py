@@ -132,6 +132,7 @@ def train_eval(
     checkpoint_freq: int | None = None,
     resume: bool = False,
     session_minutes: float | None = None,
+    device: str = "cpu",
 ) -> dict[str, Any]:
     """
     :param env_id: Env with an entry in the algorithm's hyperparameter file
@@ -148,6 +149,7 @@ def train_eval(
     :param resume: Continue from the last checkpoint in ``out/checkpoints``, if there is one
     :param session_minutes: Wall-clock budget of training in this process; the run stays resumable
         (with ``checkpoint_freq``, the end is checkpointed)
+    :param device: Torch device of training (SB3's ``device``; the benchmarks' timings are on the CPU)
     :return: The summary also written to ``summary.json``
     """
     algorithm_class = ALGORITHMS[algo][0]
@@ -162,13 +164,13 @@ def train_eval(
     )
     checkpoint = latest_checkpoint(out / "checkpoints") if resume else None
     if checkpoint is None:
-        model = algorithm_class("MultiInputPolicy", env, seed=seed, verbose=0, device="cpu", **hyperparams)
+        model = algorithm_class("MultiInputPolicy", env, seed=seed, verbose=0, device=device, **hyperparams)
         if init_from is not None:
             transfer_representations(model, init_from)
         model.set_logger(configure(str(out), ["csv", "tensorboard"]))
         seconds_before, periods = 0.0, []
     else:
-        model, state = load_checkpoint(algorithm_class, checkpoint, env, device="cpu")
+        model, state = load_checkpoint(algorithm_class, checkpoint, env, device=device)
         callback.restore(state["evaluations"])
         seconds_before, periods = state["evaluations"]["seconds_now"][0], state.get("periods", [])
         # A log folder of its own: SB3's CSV logger would truncate the first part's progress.csv.
@@ -205,13 +207,16 @@ def train_eval(
         sync_envs_normalization(env, eval_env)
 
     # SB3 rebuilds a HerReplayBuffer on load and needs the env for it.
-    final = evaluate_success(algorithm_class.load(out / "model", env=eval_env), eval_env, n_eval_episodes=eval_episodes)
+    final = evaluate_success(
+        algorithm_class.load(out / "model", env=eval_env, device=device), eval_env, n_eval_episodes=eval_episodes
+    )
     summary = {
         "env": env_id,
         "algo": algo,
         "seed": seed,
         "steps": model.num_timesteps,
         "n_envs": env.num_envs,
+        "device": str(model.device),
         "max_minutes": max_minutes,
         # Whether the run is over (its steps or its wall-clock budget spent), or only this working period (a
         # --session-minutes stop, which --resume goes on from).
@@ -287,6 +292,7 @@ def make_parser(env_id: str | None = None, description: str | None = None) -> ar
     parser.add_argument(
         "--session-minutes", type=float, default=None, help="training minutes of this process (--resume does not repeat it)"
     )
+    parser.add_argument("--device", default="cpu", help="torch device of training: cpu, cuda or auto (SB3's)")
     parser.add_argument("--out", type=Path, default=None)
     return parser
 
@@ -337,6 +343,7 @@ def main(env_id: str | None = None, results_name: str | None = None, description
         args.checkpoint_freq,
         resume,
         args.session_minutes,
+        args.device,
     )
     print(
         f"{args.env}: success {summary['success_final']:.2f} (final step), {summary['success_any']:.2f} (any step) over "

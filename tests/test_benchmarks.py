@@ -216,6 +216,7 @@ def test_train_eval_vectorises_wraps_merges_policy_kwargs_and_keeps_its_wall_clo
         "FetchPush-v4", 0, tmp_path / "run", 10**6, overrides, eval_freq=100, eval_episodes=1, max_minutes=0.5
     )
     assert summary["n_envs"] == 2 and 100 <= summary["steps"] < 10**6, "the budget stopped it"
+    assert summary["device"] == "cpu", "the benchmarks train on the CPU unless told otherwise"
     assert 30 <= summary["train_seconds"] < 60
     seconds = summary["curve_train_seconds"]
     assert len(seconds) == len(summary["curve_timesteps"]) >= 1 and seconds == sorted(seconds) and seconds[-1] < 31
