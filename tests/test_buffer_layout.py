@@ -196,3 +196,25 @@ def test_nbytes_per_layout():
     # Per row: the 48-byte image(s), two float32 actions, the episode's start and length (and the goal slot).
     assert plain.nbytes == 1_000 * (3 * 48 + 8 + 4 + 4)
     assert lean.nbytes == 1_000 * (48 + 8 + 4 + 4 + 4) + 64 * 48  # and a pool of 64 goals
+
+
+def test_a_buffer_pickles_the_rows_it_has_written_until_it_wraps():
+    envs = GoalEnvs(IMAGE_SPACE)
+    buffer, twin = (EpisodicGoalBuffer(3_000, IMAGE_SPACE, ACTIONS, device="cpu", n_envs=3) for _ in range(2))
+    obs = envs.run([buffer, twin], 100)
+    pickled = pickle.dumps(buffer)
+    # 100 of each env's 1,000 rows are written: the pickle holds about a tenth of the arrays.
+    assert len(pickled) < buffer.nbytes / 5
+    buffer = pickle.loads(pickled)
+    assert buffer.observations["observation"].shape == twin.observations["observation"].shape
+    assert buffer.actions.shape == twin.actions.shape and buffer.goal_slot.shape == twin.goal_slot.shape
+    # Both go on alike, past the ring's wrap; a wrapped buffer pickles every row.
+    obs = envs.run([buffer, twin], 1_200, obs)
+    assert buffer.column_full.all()
+    assert_same_samples(buffer, twin, seed=7)
+    assert len(pickle.dumps(buffer)) > buffer.nbytes
+    buffer = pickle.loads(pickle.dumps(buffer))
+    for name in ("actions", "episode_start", "episode_length", "goal_slot"):
+        np.testing.assert_array_equal(getattr(buffer, name), getattr(twin, name))
+    envs.run([buffer, twin], 50, obs)
+    assert_same_samples(buffer, twin, seed=8)

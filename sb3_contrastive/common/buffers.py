@@ -29,6 +29,10 @@ class GoalReplayBufferSamples(NamedTuple):
     next_goals: th.Tensor | None = None
 
 
+# The buffer's arrays, besides the observations, that hold a row per stored state.
+ROW_ARRAYS = ("actions", "episode_start", "episode_length", "goal_slot")
+
+
 class EpisodicGoalBuffer(BaseBuffer):
     """
     Replay buffer of whole episodes for goal-conditioned contrastive RL.
@@ -50,7 +54,8 @@ class EpisodicGoalBuffer(BaseBuffer):
       in a pool of goals that each row points into.
 
     The last two are checked at every step: an achieved goal that stops equalling its source from then on is
-    stored on its own (with a warning), and a desired goal that changes starts a new run.
+    stored on its own (with a warning), and a desired goal that changes starts a new run. Until the ring wraps,
+    a pickle of the buffer (``save_replay_buffer``, a checkpoint) holds only the rows written so far.
 
     :param buffer_size: Max number of stored states (rows), over all envs
     :param observation_space: Dict observation space of the env
@@ -149,10 +154,34 @@ class EpisodicGoalBuffer(BaseBuffer):
         self.current_slot = np.full(self.n_envs, -1, dtype=np.int64)
         self.free_slots = np.arange(0 if self.goal_pool is None else len(self.goal_pool))
 
+    def __getstate__(self) -> dict[str, Any]:
+        # Until a column wraps, the rows past the furthest one written hold nothing, so a pickle (a checkpoint) keeps
+        # the written rows only: a 1M-row image buffer 100k steps into a run pickles a tenth of its arrays.
+        state = self.__dict__.copy()
+        if not self.column_full.any():
+            written = int(self.column_pos.max())
+            state["observations"] = {key: value[:written] for key, value in self.observations.items()}
+            for name in ROW_ARRAYS:
+                if state[name] is not None:
+                    state[name] = state[name][:written]
+        return state
+
     def __setstate__(self, state: dict[str, Any]) -> None:
         # Buffers pickled before the lean layout store every key at every row, in the env's dtype.
         defaults = {"float_dtype": None, "goal_per_episode": False, "_find_source": False, "achieved_goal_source": None}
         self.__dict__.update({**defaults, "goal_pool": None, "goal_slot": None, **state})
+        # The rows that __getstate__ left out, empty again.
+        self.observations = {key: self._all_rows(value) for key, value in self.observations.items()}
+        for name in ROW_ARRAYS:
+            setattr(self, name, self._all_rows(getattr(self, name)))
+
+    def _all_rows(self, rows: np.ndarray | None) -> np.ndarray | None:
+        """:return: ``rows`` padded with zero rows to ``buffer_size`` rows"""
+        if rows is None or len(rows) == self.buffer_size:
+            return rows
+        padded = np.zeros((self.buffer_size, *rows.shape[1:]), dtype=rows.dtype)
+        padded[: len(rows)] = rows
+        return padded
 
     def _stored_dtype(self, space: spaces.Space) -> np.dtype:
         dtype = np.dtype(space.dtype)
