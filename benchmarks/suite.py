@@ -124,6 +124,10 @@ REACH_AND_STAY_RECIPES = {"contrastive_rl": {}, "contrastive_rl_nce_l2": NCE_L2,
 # JAXGCRL's choices undone one at a time, and the -L2 energy alone (PointReach's fix).
 REACH_AND_STAY_ABLATIONS = (*(f"contrastive_rl_jaxgcrl_{name}" for name in JAXGCRL_ABLATIONS), "contrastive_rl_nce_l2")
 REACH_AND_STAY_SHORT_HORIZON = ("contrastive_rl_nce_l2_gamma_0_9", "contrastive_rl_jaxgcrl_gamma_0_9")
+# The data axis of the ladder: (envs, k) of an update-to-data ratio of 1/k, besides the FetchPush entry's (4, 2); env
+# steps of one rollout over all envs, as the entry collects them (4 envs x 16).
+DATA_AXIS = ((4, 4), (4, 8), (8, 2), (8, 4), (8, 8))
+ROLLOUT_STEPS = 64
 # The contrastive objectives besides the default's NCE (the model-based baseline's density is its own agent).
 OTHER_CONTRASTIVE_LOSSES = [loss for loss in CRITIC_LOSSES if loss not in ("nce", "model_based")]
 # Agent name -> (algorithm of benchmarks.hyperparams.ALGORITHMS, hyperparameter overrides); policy_kwargs
@@ -180,6 +184,15 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
         "contrastive_rl",
         {**STABLE_CRL, "policy_kwargs": {k: v for k, v in STABLE_CRL["policy_kwargs"].items() if k != "net_arch"}},
     ),
+    # The data axis: the FetchPush entry's collection (64 env steps a rollout) over other numbers of envs, with fewer
+    # updates per env step.
+    **{
+        f"contrastive_rl_{n_envs}envs_utd_1_{k}": (
+            "contrastive_rl",
+            {"n_envs": n_envs, "train_freq": ROLLOUT_STEPS // n_envs, "gradient_steps": ROLLOUT_STEPS // k},
+        )
+        for n_envs, k in DATA_AXIS
+    },
 }
 
 
@@ -427,6 +440,14 @@ SUITES = {
     # two yaml entries took gamma 0.9 after them (so there the *_gamma_0_9 agents are now the entries' gamma).
     # On ArmReach, a reaching task of our own (torque control: staying takes braking), the fix measured on PointReach
     # (the -L2 energy) against the paper's NCE, the full JAXGCRL recipe and SAC + HER, at the issue's 15k env steps.
+    # The ladder's data axis (benchmarks/RESULTS.md, "Learning per env step"): the FetchPush entry at other numbers of
+    # envs and updates per env step, at fetch_push_60's protocol (60 minutes a run, two side by side), whose
+    # contrastive_rl runs are its (4 envs, 1/2) point.
+    "data_axis": Suite(
+        tasks={"FetchPush-v4": Task(4_000_000, 10_000, max_minutes=60)},
+        agents=[f"contrastive_rl_{n_envs}envs_utd_1_{k}" for n_envs, k in DATA_AXIS],
+        seeds=[0, 1],
+    ),
     "reach_and_stay": Suite(
         tasks={
             "sb3_contrastive/PointReach-v0": Task(
