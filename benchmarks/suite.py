@@ -435,11 +435,6 @@ SUITES = {
         ],
         seeds=[0, 1, 2],
     ),
-    # JAXGCRL stays at the goal on PointReach where the defaults drift off it: its choices undone one at a time
-    # (the full recipe's runs are the ladder's). The committed PointReach and FetchReach rows ran at gamma 0.99; the
-    # two yaml entries took gamma 0.9 after them (so there the *_gamma_0_9 agents are now the entries' gamma).
-    # On ArmReach, a reaching task of our own (torque control: staying takes braking), the fix measured on PointReach
-    # (the -L2 energy) against the paper's NCE, the full JAXGCRL recipe and SAC + HER, at the issue's 15k env steps.
     # The ladder's data axis (benchmarks/RESULTS.md, "Learning per env step"): the FetchPush entry at other numbers of
     # envs and updates per env step, at fetch_push_60's protocol (60 minutes a run, two side by side), whose
     # contrastive_rl runs are its (4 envs, 1/2) point.
@@ -448,6 +443,11 @@ SUITES = {
         agents=[f"contrastive_rl_{n_envs}envs_utd_1_{k}" for n_envs, k in DATA_AXIS],
         seeds=[0, 1],
     ),
+    # JAXGCRL stays at the goal on PointReach where the defaults drift off it: its choices undone one at a time
+    # (the full recipe's runs are the ladder's). The committed PointReach and FetchReach rows ran at gamma 0.99; the
+    # two yaml entries took gamma 0.9 after them (so there the *_gamma_0_9 agents are now the entries' gamma).
+    # On ArmReach, a reaching task of our own (torque control: staying takes braking), the fix measured on PointReach
+    # (the -L2 energy) against the paper's NCE, the full JAXGCRL recipe and SAC + HER, at the issue's 15k env steps.
     "reach_and_stay": Suite(
         tasks={
             "sb3_contrastive/PointReach-v0": Task(
