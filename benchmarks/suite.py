@@ -113,6 +113,8 @@ SAC_HER_8ENVS_UTD_1_8: dict[str, Any] = {
 }
 # The paper's binary NCE with JaxGCRL's -L2 energy alone (the reach-and-stay fix measured on PointReach).
 NCE_L2 = merge_settings(PAPER_NCE, {"policy_kwargs": {"energy": "l2"}})
+# TD InfoNCE, a critic that bootstraps (it values the policy being learned, as SAC + HER's does), with the -L2 energy.
+TD_INFONCE_L2 = merge_settings(PAPER_NCE, {"loss": "td_infonce", "policy_kwargs": {"energy": "l2"}})
 # Reach and stay, the candidate causes beyond the critic's energy, each one change to a recipe: goals that
 # command the target at rest (the env's declared velocities joined to the goal, zero in the commanded goal), and a
 # shorter horizon (gamma 0.9: ~10 steps of a 50-step episode instead of nearly all of it).
@@ -120,7 +122,12 @@ REACH_AND_STAY_CHANGES: dict[str, dict[str, Any]] = {
     "at_rest": {"env_wrapper": "sb3_contrastive.envs.state_goals.AtRestGoal"},
     "gamma_0_9": {"gamma": 0.9},
 }
-REACH_AND_STAY_RECIPES = {"contrastive_rl": {}, "contrastive_rl_nce_l2": NCE_L2, "contrastive_rl_jaxgcrl": JAXGCRL}
+REACH_AND_STAY_RECIPES = {
+    "contrastive_rl": {},
+    "contrastive_rl_nce_l2": NCE_L2,
+    "contrastive_rl_jaxgcrl": JAXGCRL,
+    "contrastive_rl_td_infonce_l2": TD_INFONCE_L2,
+}
 # JAXGCRL's choices undone one at a time, and the -L2 energy alone (PointReach's fix).
 REACH_AND_STAY_ABLATIONS = (*(f"contrastive_rl_jaxgcrl_{name}" for name in JAXGCRL_ABLATIONS), "contrastive_rl_nce_l2")
 REACH_AND_STAY_SHORT_HORIZON = ("contrastive_rl_nce_l2_gamma_0_9", "contrastive_rl_jaxgcrl_gamma_0_9")
@@ -165,6 +172,7 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     },
     # The paper's binary NCE as the reach entries held it before they took JAXGCRL, with JaxGCRL's energy alone.
     "contrastive_rl_nce_l2": ("contrastive_rl", NCE_L2),
+    "contrastive_rl_td_infonce_l2": ("contrastive_rl", TD_INFONCE_L2),
     **{
         f"{name}_{change_name}": ("contrastive_rl", merge_settings(recipe, change))
         for name, recipe in REACH_AND_STAY_RECIPES.items()
