@@ -638,12 +638,12 @@ def floor_file(results: Path, env_id: str, seed: int | str) -> Path:
 def _over_floor(summaries: list[dict[str, Any]], floors: dict[int, list[float]], n: int = 5) -> str:
     """
     :return: Mean over seeds of the any-step success minus the zero-action floor on the same episodes, over the
-        first and the last ``n`` evaluations of each run ("-" where no seed has its floor)
+        first and the last ``n`` evaluations of each run ("-" where no seed has its floor, or no evaluation yet)
     """
     over = [
         np.subtract(s["curve_success_any"], floors[s["seed"]][: len(s["curve_success_any"])])
         for s in summaries
-        if len(floors.get(s["seed"], [])) >= len(s["curve_success_any"])
+        if s["curve_success_any"] and len(floors.get(s["seed"], [])) >= len(s["curve_success_any"])
     ]
     if not over:
         return "-"
@@ -705,8 +705,11 @@ def write_report(suite: Suite, results: Path) -> str:
             final, any_step = [s["success_final"] for s in summaries], [s["success_any"] for s in summaries]
             # Runs made before time at goal was measured lack it.
             at_goal = [s["time_at_goal"] for s in summaries if "time_at_goal" in s]
+            # Runs that a working period stopped (--session-minutes) count, marked: their next launch goes on.
+            in_progress = sum(not s.get("complete", True) for s in summaries)
+            seeds = f"{len(summaries)}" + (f" ({in_progress} in progress)" if in_progress else "")
             lines.append(
-                f"| {env_id} | {agent} | {len(summaries)} | {_steps_range(summaries)} "
+                f"| {env_id} | {agent} | {seeds} | {_steps_range(summaries)} "
                 f"| {_mean_std(final)} | {_mean_std(any_step)} | {_mean_std(at_goal) if at_goal else '-'} "
                 f"| {np.mean([s['train_seconds'] for s in summaries]):.0f} "
                 f"| {_steps_to(summaries, 0.9)} | {_over_floor(summaries, floors)} |"

@@ -97,12 +97,14 @@ def test_a_job_stopped_by_its_working_period_goes_on_at_the_next_launch(tmp_path
     launch([job], "local", workers=1)
     first = json.loads((job.out / "summary.json").read_text())
     assert first["steps"] < task.steps and not first["complete"] and not job.complete()
+    assert "| contrastive_rl | 1 (1 in progress) |" in write_report(suite, tmp_path)
     [job] = suite_jobs(suite, tmp_path)
     assert job.command()[3:5] == ["--resume", str(job.out)]
     launch([job], "local", workers=1)
     summary = json.loads((job.out / "summary.json").read_text())
     # PointReach's entry collects in rollouts of 16 steps.
     assert summary["complete"] and task.steps <= summary["steps"] < task.steps + 16
+    assert "| contrastive_rl | 1 |" in write_report(suite, tmp_path)
     assert [period["from_step"] for period in summary["periods"]] == [0, first["steps"]]
     assert summary["curve_timesteps"][: len(first["curve_timesteps"])] == first["curve_timesteps"]
     log = (job.out / "stdout.log").read_text()
