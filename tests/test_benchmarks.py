@@ -24,7 +24,7 @@ from benchmarks.suite import (
     write_report,
 )
 from benchmarks.train_eval import make_envs, parse_overrides, train_eval
-from benchmarks.zero_action import zero_action_success
+from benchmarks.zero_action import suite_floors, zero_action_success
 from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.common.datasets import Episode
 from sb3_contrastive.common.evaluation import evaluate_success
@@ -150,6 +150,26 @@ def test_zero_action_floor_sees_the_episodes_train_eval_evaluates_on():
     assert zero_action_success("FetchPush-v4", evaluations=3, eval_episodes=20, seed=3) == rates
     # Another seed's episodes give another floor: the comparison above tells episodes apart.
     assert zero_action_success("FetchPush-v4", evaluations=3, eval_episodes=20, seed=4) != rates
+
+
+def test_suite_floors_cover_the_longest_run_and_extend_the_floors_there(tmp_path):
+    suite = Suite({"sb3_contrastive/PointReach-v0": Task(100, 10, eval_episodes=2)}, ["contrastive_rl", "sac_her"], [0, 1])
+    # Seed 0's runs evaluated 3 and 4 times, seed 1's once; seed 0 has a floor of 2 evaluations already.
+    for agent, seed, evaluations in (("contrastive_rl", 0, 3), ("sac_her", 0, 4), ("sac_her", 1, 1)):
+        run = tmp_path / "sb3_contrastive_PointReach-v0" / agent / f"seed_{seed}"
+        run.mkdir(parents=True)
+        (run / "summary.json").write_text(json.dumps({"curve_success_any": [0.0] * evaluations}))
+    floor_0 = tmp_path / "zero_action_sb3_contrastive_PointReach-v0_seed_0.json"
+    floor_0.write_text(json.dumps(zero_action_success("sb3_contrastive/PointReach-v0", 2, 2, 0)))
+    written = suite_floors(suite, tmp_path, workers=2)
+    assert sorted(path.name for path in written) == [floor_0.name, floor_0.name.replace("seed_0", "seed_1")]
+    assert json.loads(floor_0.read_text()) == zero_action_success("sb3_contrastive/PointReach-v0", 4, 2, 0)
+    assert len(json.loads(floor_0.with_name(floor_0.name.replace("seed_0", "seed_1")).read_text())) == 1
+    assert suite_floors(suite, tmp_path) == [], "long enough: left as they are"
+    # A floor that the env no longer gives is not extended silently.
+    floor_0.write_text(json.dumps([2.0]))
+    with pytest.raises(ValueError, match="delete the file"):
+        suite_floors(suite, tmp_path)
 
 
 @pytest.mark.slow
