@@ -10,7 +10,7 @@ that have one) and subtracts each seed's floor from that seed's curve. ``--suite
 task and seed that a suite has runs of, as long as its longest run's curve; a floor already there is extended
 (after checking that the evaluations it holds come out the same):
 
-    python -m benchmarks.zero_action --suite hard_tasks [--results DIR] [--workers 2]
+    python -m benchmarks.zero_action --suite hard_tasks [--tasks ID ...] [--results DIR] [--workers 2]
 
 ``train_eval`` evaluates on one env seeded ``seed + 1000`` and never reseeds it; each evaluation starts with a
 reset (``evaluate_policy``), then plays ``eval_episodes`` episodes. A policy whose actions are all 0 is run the
@@ -68,19 +68,20 @@ def _write_floor(path: Path, env_id: str, evaluations: int, eval_episodes: int, 
     return path
 
 
-def suite_floors(suite: Suite, results: Path, workers: int = 1) -> list[Path]:
+def suite_floors(suite: Suite, results: Path, workers: int = 1, tasks: list[str] | None = None) -> list[Path]:
     """
     Write each (task, seed) floor of a suite's runs, as long as the longest run's curve.
 
     :param suite: The suite
     :param results: Its results folder (where its report looks for the floors)
     :param workers: Floors computed at once, one process each
+    :param tasks: These of the suite's env ids only (default: all)
     :return: The files written (floors long enough already are left as they are)
     """
     needed: dict[tuple[str, int], int] = {}
     for job in suite_jobs(suite, results):
         summary = job.out / "summary.json"
-        if summary.exists():
+        if summary.exists() and (tasks is None or job.env_id in tasks):
             evaluations = len(json.loads(summary.read_text())["curve_success_any"])
             key = (job.env_id, job.seed)
             needed[key] = max(needed.get(key, 0), evaluations)
@@ -102,9 +103,10 @@ def main() -> None:
     parser.add_argument("--suite", choices=list(SUITES), default=None, help="write the floors of a suite's runs")
     parser.add_argument("--results", type=Path, default=None, help="with --suite: default benchmarks/results/<suite>")
     parser.add_argument("--workers", type=int, default=1, help="with --suite: floors computed at once (one core each)")
+    parser.add_argument("--tasks", nargs="+", default=None, help="with --suite: these of its env ids only (default: all)")
     args = parser.parse_args()
     if args.suite is not None:
-        for path in suite_floors(SUITES[args.suite], args.results or RESULTS / args.suite, args.workers):
+        for path in suite_floors(SUITES[args.suite], args.results or RESULTS / args.suite, args.workers, args.tasks):
             print(f"wrote {path}")
         return
     print(json.dumps(zero_action_success(args.env, args.evaluations, args.eval_episodes, args.seed)))

@@ -161,6 +161,7 @@ def test_suite_floors_cover_the_longest_run_and_extend_the_floors_there(tmp_path
         (run / "summary.json").write_text(json.dumps({"curve_success_any": [0.0] * evaluations}))
     floor_0 = tmp_path / "zero_action_sb3_contrastive_PointReach-v0_seed_0.json"
     floor_0.write_text(json.dumps(zero_action_success("sb3_contrastive/PointReach-v0", 2, 2, 0)))
+    assert suite_floors(suite, tmp_path, tasks=["FetchPush-v4"]) == [], "only the tasks asked for"
     written = suite_floors(suite, tmp_path, workers=2)
     assert sorted(path.name for path in written) == [floor_0.name, floor_0.name.replace("seed_0", "seed_1")]
     assert json.loads(floor_0.read_text()) == zero_action_success("sb3_contrastive/PointReach-v0", 4, 2, 0)
