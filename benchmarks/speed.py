@@ -13,7 +13,9 @@ plain one.
 
 ``--costs`` instead reports the arithmetic of one ContrastiveRL gradient step at batch 256 (torch's
 ``FlopCounterMode``), its milliseconds, and its floor: those FLOPs at this core's float32 matmul rate. On
-a state task (FetchReach-v4) and on the image maze with the actor on CNNs of its own and on the critic's.
+a state task (FetchReach-v4) and on the image maze with the actor on CNNs of its own and on the critic's, and
+for scale SAC + HER's step on the image maze with its benchmark entry (SB3's defaults: a CNN per image key in
+the actor, the critic and the target critic).
 """
 
 import argparse
@@ -29,8 +31,10 @@ import numpy as np
 import torch as th
 from stable_baselines3 import SAC, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from torch.utils.flop_counter import FlopCounterMode
 
+from benchmarks.hyperparams import ENV_KEYS, load_hyperparams
 from sb3_contrastive import ContrastiveRL
 
 gym.register_envs(gymnasium_robotics)
@@ -99,7 +103,7 @@ def matmul_flops_per_second(size: int = 1024, repeats: int = 20) -> float:
 
 
 def gradient_step_cost(
-    model: ContrastiveRL, flops_per_second: float, batch_size: int = 256, repeats: int = 5
+    model: OffPolicyAlgorithm, flops_per_second: float, batch_size: int = 256, repeats: int = 5
 ) -> dict[str, float]:
     """
     :param model: A model whose buffer holds finished episodes
@@ -114,8 +118,10 @@ def gradient_step_cost(
 
 
 def update_costs() -> dict[str, dict[str, float]]:
-    """:return: ``gradient_step_cost`` of the package defaults on a state task and on the image maze"""
+    """:return: ``gradient_step_cost`` of the package defaults on a state task and on the image maze, and of SAC + HER"""
     settings = dict(learning_starts=10**9, buffer_size=20_000, seed=0, device="cpu")  # random actions fill the buffer
+    _, sac_her_image = load_hyperparams("sb3_contrastive/PointSpiral11x11Image-v0", "sac_her")
+    sac_her_image = {key: value for key, value in sac_her_image.items() if key not in (*ENV_KEYS, *settings)}
     models = {
         "FetchReach-v4 (state)": ContrastiveRL("MultiInputPolicy", gym.make(ENV_ID), **settings),
         **{
@@ -127,6 +133,9 @@ def update_costs() -> dict[str, dict[str, float]]:
             )
             for encoder in ("own", "critic")
         },
+        "PointSpiral11x11Image-v0 (SAC + HER)": SAC(
+            "MultiInputPolicy", gym.make("sb3_contrastive/PointSpiral11x11Image-v0"), **sac_her_image, **settings
+        ),
     }
     for model in models.values():
         model.learn(1_000)
