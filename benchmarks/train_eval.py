@@ -39,7 +39,15 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize, sync_envs_normalization
+from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
+from stable_baselines3.common.vec_env import (
+    DummyVecEnv,
+    SubprocVecEnv,
+    VecEnv,
+    VecNormalize,
+    VecTransposeImage,
+    sync_envs_normalization,
+)
 
 from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, evaluate_strings, load_hyperparams, make_action_noise, make_wrapper
 from sb3_contrastive.common.analysis import transfer_representations
@@ -79,7 +87,8 @@ def make_envs(
     :param vec_env_class: ``"dummy"`` (one process) or ``"subproc"`` (one process per training env)
     :param env_wrapper: rl-zoo's ``env_wrapper`` (see ``make_wrapper``), applied to every env
     :return: The training env and the evaluation env (its normalisation frozen, synced from training; it
-        reports the final distance to the goal through ``GoalDistanceInfo``)
+        reports the final distance to the goal through ``GoalDistanceInfo``; its images channels first, as SB3
+        wraps the training env, so that ``EvalCallback`` sees the same wrappers)
     """
     if vec_env_class not in VEC_ENV_CLASSES:
         raise ValueError(f"Unknown vec_env_class {vec_env_class!r}: choose one of {sorted(VEC_ENV_CLASSES)}.")
@@ -96,6 +105,10 @@ def make_envs(
         kwargs = {"gamma": gamma, **(normalize if isinstance(normalize, dict) else {})}
         env = VecNormalize(env, **kwargs)
         eval_env = VecNormalize(eval_env, **{**kwargs, "training": False, "norm_reward": False})
+    space = eval_env.observation_space
+    subspaces = space.spaces.values() if isinstance(space, gym.spaces.Dict) else [space]
+    if any(is_image_space(s) and not is_image_space_channels_first(s) for s in subspaces):  # type: ignore[arg-type]
+        eval_env = VecTransposeImage(eval_env)
     return env, eval_env
 
 

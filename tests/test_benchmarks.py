@@ -140,6 +140,15 @@ def test_report_pairs_each_seed_with_its_zero_action_floor(tmp_path):
     assert (tmp_path / "curves_FetchPush-v4.png").exists()
 
 
+def test_image_eval_env_has_the_wrappers_sb3_gives_the_training_env():
+    env, eval_env = make_envs("sb3_contrastive/PointSpiral11x11Image-v0", normalize=False, gamma=0.99, seed=0)
+    model = ContrastiveRL("MultiInputPolicy", env, buffer_size=1_000, learning_starts=0)
+    # SB3 moves the training env's image channels first; EvalCallback warns unless the evaluation env matches.
+    assert type(model.get_env()) is type(eval_env)
+    assert eval_env.observation_space == model.observation_space
+    assert eval_env.reset()["observation"].shape == (1, 3, 64, 64)
+
+
 def test_zero_action_floor_sees_the_episodes_train_eval_evaluates_on():
     class ZeroPolicy:
         def predict(self, observation, state=None, episode_start=None, deterministic=True):
