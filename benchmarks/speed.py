@@ -12,10 +12,10 @@ agent, ContrastiveRL with every tower and actor MLP wrapped in ``torch.compile``
 plain one.
 
 ``--costs`` instead reports the arithmetic of one ContrastiveRL gradient step at batch 256 (torch's
-``FlopCounterMode``), its milliseconds, and its floor: those FLOPs at this core's float32 matmul rate. On
-a state task (FetchReach-v4) and on the image maze with the actor on CNNs of its own and on the critic's, and
-for scale SAC + HER's step on the image maze with its benchmark entry (SB3's defaults: a CNN per image key in
-the actor, the critic and the target critic).
+``FlopCounterMode``), its milliseconds, and its floor: those FLOPs at this core's float32 matmul rate (bfloat16's
+for ``precision="bfloat16"``). On a state task (FetchReach-v4) and on the image maze with the actor on CNNs of its
+own and on the critic's, both also in bfloat16 mixed precision, and for scale SAC + HER's step on the image maze
+with its benchmark entry (SB3's defaults: a CNN per image key in the actor, the critic and the target critic).
 """
 
 import argparse
@@ -39,6 +39,7 @@ from sb3_contrastive import ContrastiveRL
 
 gym.register_envs(gymnasium_robotics)
 ENV_ID, EPISODE_STEPS = "FetchReach-v4", 50
+PRECISION_SUFFIXES = {"float32": "", "bfloat16": " (bfloat16)"}  # ContrastiveRL's precisions in --costs
 COMMON = dict(
     batch_size=256, learning_starts=1_000, train_freq=16, gradient_steps=16, buffer_size=1_000_000, seed=0, device="cpu"
 )
@@ -95,9 +96,9 @@ def steps_per_second(env_id: str, n_steps: int) -> float:
     return n_steps / (time.perf_counter() - start)
 
 
-def matmul_flops_per_second(size: int = 1024, repeats: int = 20) -> float:
-    """:return: float32 FLOP/s of ``size x size`` matmuls on this process's torch threads"""
-    a, b = th.randn(size, size), th.randn(size, size)
+def matmul_flops_per_second(size: int = 1024, repeats: int = 20, dtype: th.dtype = th.float32) -> float:
+    """:return: FLOP/s of ``size x size`` matmuls in ``dtype`` on this process's torch threads"""
+    a, b = th.randn(size, size, dtype=dtype), th.randn(size, size, dtype=dtype)
     a @ b  # warm-up
     return 2 * size**3 / (1 / timed(lambda: a @ b, repeats))
 
@@ -123,15 +124,22 @@ def update_costs() -> dict[str, dict[str, float]]:
     _, sac_her_image = load_hyperparams("sb3_contrastive/PointSpiral11x11Image-v0", "sac_her")
     sac_her_image = {key: value for key, value in sac_her_image.items() if key not in (*ENV_KEYS, *settings)}
     models = {
-        "FetchReach-v4 (state)": ContrastiveRL("MultiInputPolicy", gym.make(ENV_ID), **settings),
         **{
-            f"PointSpiral11x11Image-v0 (actor_encoder={encoder!r})": ContrastiveRL(
+            "FetchReach-v4 (state)" + suffix: ContrastiveRL(
+                "MultiInputPolicy", gym.make(ENV_ID), precision=precision, **settings
+            )
+            for precision, suffix in PRECISION_SUFFIXES.items()
+        },
+        **{
+            f"PointSpiral11x11Image-v0 (actor_encoder={encoder!r})" + suffix: ContrastiveRL(
                 "MultiInputPolicy",
                 gym.make("sb3_contrastive/PointSpiral11x11Image-v0"),
                 policy_kwargs=dict(actor_encoder=encoder),
+                precision=precision,
                 **settings,
             )
             for encoder in ("own", "critic")
+            for precision, suffix in PRECISION_SUFFIXES.items()
         },
         "PointSpiral11x11Image-v0 (SAC + HER)": SAC(
             "MultiInputPolicy", gym.make("sb3_contrastive/PointSpiral11x11Image-v0"), **sac_her_image, **settings
@@ -140,8 +148,9 @@ def update_costs() -> dict[str, dict[str, float]]:
     for model in models.values():
         model.learn(1_000)
         model.train(gradient_steps=2, batch_size=256)  # warm-up
-    rate = matmul_flops_per_second()  # once, so that every floor is on the same scale
-    return {name: gradient_step_cost(model, rate) for name, model in models.items()}
+    # Once per dtype, so that every floor of a precision is on the same scale.
+    rates = {precision: matmul_flops_per_second(dtype=getattr(th, precision)) for precision in PRECISION_SUFFIXES}
+    return {name: gradient_step_cost(model, rates[getattr(model, "precision", "float32")]) for name, model in models.items()}
 
 
 def main() -> None:

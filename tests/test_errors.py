@@ -66,6 +66,7 @@ def test_keys_are_configurable():
         (dict(loss="bce"), "Unknown critic loss"),
         (dict(random_goal_fraction=2.0), "random_goal_fraction"),
         (dict(gamma=1.0), "strictly between 0 and 1"),
+        (dict(precision="float16"), r"Unknown precision 'float16': choose one of \('float32', 'bfloat16'\)"),
     ],
 )
 def test_wrong_arguments(kwargs, message):

@@ -3,6 +3,8 @@
 import torch as th
 import torch.nn.functional as F
 
+from sb3_contrastive.common.precision import full_precision
+
 ENERGIES = ("dot", "l2", "l2_squared", "cosine")
 
 
@@ -24,16 +26,18 @@ def energy(
     :param log_temperature: Log of the temperature of ``"cosine"`` (learnable)
     :param pairwise: If True, the ``(n_critics, B, B)`` matrix ``f(phi_i, psi_j)``; else the ``(n_critics, B)``
         values ``f(phi_i, psi_i)``
-    :return: The logits
+    :return: The logits, in float32 also under bfloat16 autocast (``sb3_contrastive.common.precision``)
     """
-    if kind == "dot":
-        return th.bmm(phi, psi.transpose(1, 2)) if pairwise else (phi * psi).sum(-1)
-    if kind == "l2_squared":
-        return -_squared_distances(phi, psi, pairwise)
-    if kind == "l2":
-        # The floor keeps the gradient of the square root finite where phi = psi.
-        return -_squared_distances(phi, psi, pairwise).clamp_min(1e-12).sqrt()
-    if kind == "cosine":
-        assert log_temperature is not None, "the cosine energy needs a temperature"
-        return energy(F.normalize(phi, dim=-1), F.normalize(psi, dim=-1), "dot", pairwise=pairwise) / log_temperature.exp()
+    with full_precision(phi):  # float32 arithmetic: no bfloat16 rounding of the logits
+        phi, psi = phi.float(), psi.float()
+        if kind == "dot":
+            return th.bmm(phi, psi.transpose(1, 2)) if pairwise else (phi * psi).sum(-1)
+        if kind == "l2_squared":
+            return -_squared_distances(phi, psi, pairwise)
+        if kind == "l2":
+            # The floor keeps the gradient of the square root finite where phi = psi.
+            return -_squared_distances(phi, psi, pairwise).clamp_min(1e-12).sqrt()
+        if kind == "cosine":
+            assert log_temperature is not None, "the cosine energy needs a temperature"
+            return energy(F.normalize(phi, dim=-1), F.normalize(psi, dim=-1), "dot", pairwise=pairwise) / log_temperature.exp()
     raise ValueError(f"Unknown energy {kind!r}: choose one of {ENERGIES}.")

@@ -34,6 +34,7 @@ from sb3_contrastive.common.losses import (
     nce_loss,
     td_infonce_loss,
 )
+from sb3_contrastive.common.precision import PRECISIONS, autocast
 from sb3_contrastive.common.random_state import get_random_state, set_random_state
 from sb3_contrastive.common.spaces import check_goal_env_spaces
 from sb3_contrastive.crl.policies import DENSITY_COMPONENTS, ContrastivePolicy, MultiInputPolicy
@@ -143,6 +144,12 @@ class ContrastiveRL(OffPolicyAlgorithm):
     :param image_shift: DrQ's augmentation (Kostrikov et al. 2021): every image of a training batch (image
         observations and image goals) is shifted by its own random offset of up to ``image_shift`` pixels, the
         border replicated. 0 (the paper's contrastive RL): off
+    :param precision: Arithmetic of the gradient updates: ``"float32"`` (the paper's), or ``"bfloat16"``, mixed
+        precision: the networks' matmuls and convolutions in bfloat16 (``torch.autocast``, convolution weights
+        channels-last), their weights, the logits, the action distributions and the losses in float32. On CPUs with
+        bfloat16 matrix units (Intel AMX) image updates run about 1.6 times as fast
+        (benchmarks/RESULTS.md, "Image updates"); on other CPUs measure first (``python -m benchmarks.speed
+        --costs``). Collection runs in float32 either way
     :param replay_buffer_class: Replay buffer class (an ``EpisodicGoalBuffer`` subclass)
     :param replay_buffer_kwargs: Keyword arguments of the replay buffer
     :param policy_kwargs: Keyword arguments of the policy (``net_arch``, ``repr_dim``, ``n_critics``,
@@ -184,6 +191,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
         bc_coef: float = 0.0,
         relabel_epsilon: float | None = None,
         image_shift: int = 0,
+        precision: str = "float32",
         replay_buffer_class: type[EpisodicGoalBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -234,6 +242,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
         self.bc_coef = bc_coef
         self.relabel_epsilon = relabel_epsilon
         self.image_shift = image_shift
+        self.precision = precision
         self.log_ent_coef: th.Tensor | None = None
         self.ent_coef_optimizer: th.optim.Adam | None = None
         # The random generators' states when the model was saved; loading restores them, so that training
@@ -255,6 +264,8 @@ class ContrastiveRL(OffPolicyAlgorithm):
                 raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)}.")
         if not (isinstance(self.image_shift, int) and self.image_shift >= 0):
             raise ValueError(f"image_shift is a number of pixels: an int >= 0 (0: no augmentation), got {self.image_shift!r}.")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"Unknown precision {self.precision!r}: choose one of {PRECISIONS}.")
         if self.relabel_epsilon is not None and self.relabel_epsilon < 0:
             raise ValueError(f"relabel_epsilon must be None (no filter) or >= 0, got {self.relabel_epsilon}.")
         if self.loss in TD_LOSSES:
@@ -287,6 +298,8 @@ class ContrastiveRL(OffPolicyAlgorithm):
             self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
         )
         self.policy = self.policy.to(self.device)
+        if self.precision == "bfloat16":  # oneDNN's and cuDNN's fast bfloat16 convolutions are channels-last
+            self.policy = self.policy.to(memory_format=th.channels_last)  # type: ignore[call-overload]
         self.actor = self.policy.actor
         self.critic = self.policy.critic
         self.critic_target = self.policy.critic_target
@@ -390,58 +403,59 @@ class ContrastiveRL(OffPolicyAlgorithm):
                 if len(data.actions) < 2:
                     continue  # Nothing to contrast.
             data = self._augment(data)
-            states = self.policy.state(data.observations)
-            # Random goals: row i takes the goal of row i - 1. A goal-conditioned phi (TD InfoNCE) reads them.
-            random_goals = data.goals.roll(1, dims=0)
+            with autocast(self.device, self.precision):  # the forward passes; the backward ones run outside
+                states = self.policy.state(data.observations)
+                # Random goals: row i takes the goal of row i - 1. A goal-conditioned phi (TD InfoNCE) reads them.
+                random_goals = data.goals.roll(1, dims=0)
 
-            # Critic: B x B logits, positives on the diagonal, the other rows' goals as negatives.
-            state_features = self.critic.state_features(self.policy.critic_input(states, random_goals))
-            phi = self.critic.phi_from_features(state_features, data.actions)
-            goal_features = self.critic.goal_features({self.policy.goal_key: data.goals})
-            psi = self.critic.psi_from_features(goal_features)
-            if self.loss == "td_infonce":
-                critic_loss, logits = self._td_infonce_loss(data, phi, psi, random_goals)
-            elif self.loss == "model_based":
-                # Maximum likelihood of each row's own future goal: a density needs no negatives (nor B x B logits).
-                critic_loss, logits = -self.critic.logits(phi, psi, pairwise=False).mean(), None
-            else:
-                logits = self.critic.logits(phi, psi)
-                if self.loss in C_LEARNING_LOSSES:
-                    critic_loss, weights = self._td_loss(data, logits, random_goals)
-                    td_weights.append(weights.mean())
-                elif self.loss == "nce":
-                    critic_loss = nce_loss(logits)
+                # Critic: B x B logits, positives on the diagonal, the other rows' goals as negatives.
+                state_features = self.critic.state_features(self.policy.critic_input(states, random_goals))
+                phi = self.critic.phi_from_features(state_features, data.actions)
+                goal_features = self.critic.goal_features({self.policy.goal_key: data.goals})
+                psi = self.critic.psi_from_features(goal_features)
+                if self.loss == "td_infonce":
+                    critic_loss, logits = self._td_infonce_loss(data, phi, psi, random_goals)
+                elif self.loss == "model_based":
+                    # Maximum likelihood of each row's own future goal: a density needs no negatives (nor B x B logits).
+                    critic_loss, logits = -self.critic.logits(phi, psi, pairwise=False).mean(), None
                 else:
-                    critic_loss = infonce_loss(logits, self.logsumexp_coef, INFONCE_DIRECTIONS[self.loss])
+                    logits = self.critic.logits(phi, psi)
+                    if self.loss in C_LEARNING_LOSSES:
+                        critic_loss, weights = self._td_loss(data, logits, random_goals)
+                        td_weights.append(weights.mean())
+                    elif self.loss == "nce":
+                        critic_loss = nce_loss(logits)
+                    else:
+                        critic_loss = infonce_loss(logits, self.logsumexp_coef, INFONCE_DIRECTIONS[self.loss])
 
-            # Actor: maximise f(s, a ~ pi(s, g), g), with g another row's goal (random) or the row's own.
-            rows, goal_index, weights = self._actor_batch(len(data.goals), data.goals.device)
-            actor_states = {key: value[rows] for key, value in states.items()}
-            actor_goals, goal_psi = data.goals[goal_index], psi.detach()
-            # The state encoder is shared with the critic pass; the actor's loss must not train it.
-            if self.policy.goal_conditioned_critic:
-                with th.no_grad():
-                    actor_features = self.critic.state_features(self.policy.critic_input(actor_states, actor_goals))
-            else:
-                actor_features = state_features.detach()[rows]
-            actions_pi, log_prob = self.actor.action_log_prob_from_features(
-                self._actor_features(states, data.goals, rows, goal_index, state_features, goal_features)
-            )
-            phi_pi = self.critic.phi_from_features(actor_features, actions_pi)
-            if self.loss == "td_infonce":
-                # Its code's actor loss: each row's goal classified among the batch's goals, a softmax over them.
-                q_matrix = self.critic.logits(phi_pi, goal_psi).min(dim=0).values
-                q_pi = -F.cross_entropy(q_matrix, goal_index, reduction="none")
-            else:
-                q_pi = self.critic.logits(phi_pi, goal_psi[:, goal_index], pairwise=False).min(dim=0).values
+                # Actor: maximise f(s, a ~ pi(s, g), g), with g another row's goal (random) or the row's own.
+                rows, goal_index, weights = self._actor_batch(len(data.goals), data.goals.device)
+                actor_states = {key: value[rows] for key, value in states.items()}
+                actor_goals, goal_psi = data.goals[goal_index], psi.detach()
+                # The state encoder is shared with the critic pass; the actor's loss must not train it.
+                if self.policy.goal_conditioned_critic:
+                    with th.no_grad():
+                        actor_features = self.critic.state_features(self.policy.critic_input(actor_states, actor_goals))
+                else:
+                    actor_features = state_features.detach()[rows]
+                actions_pi, log_prob = self.actor.action_log_prob_from_features(
+                    self._actor_features(states, data.goals, rows, goal_index, state_features, goal_features)
+                )
+                phi_pi = self.critic.phi_from_features(actor_features, actions_pi)
+                if self.loss == "td_infonce":
+                    # Its code's actor loss: each row's goal classified among the batch's goals, a softmax over them.
+                    q_matrix = self.critic.logits(phi_pi, goal_psi).min(dim=0).values
+                    q_pi = -F.cross_entropy(q_matrix, goal_index, reduction="none")
+                else:
+                    q_pi = self.critic.logits(phi_pi, goal_psi[:, goal_index], pairwise=False).min(dim=0).values
 
-            ent_coef = self.ent_coef_tensor if self.log_ent_coef is None else th.exp(self.log_ent_coef.detach())
-            actor_loss = ent_coef * log_prob - q_pi
-            if self.bc_coef > 0:
-                # The dataset's action under the same goal-conditioned distribution.
-                bc_loss = -self.actor.action_dist.log_prob(data.actions[rows])
-                actor_loss = self.bc_coef * bc_loss + (1 - self.bc_coef) * actor_loss
-            actor_loss = (actor_loss * weights).sum() / weights.sum()
+                ent_coef = self.ent_coef_tensor if self.log_ent_coef is None else th.exp(self.log_ent_coef.detach())
+                actor_loss = ent_coef * log_prob - q_pi
+                if self.bc_coef > 0:
+                    # The dataset's action under the same goal-conditioned distribution.
+                    bc_loss = -self.actor.action_dist.log_prob(data.actions[rows])
+                    actor_loss = self.bc_coef * bc_loss + (1 - self.bc_coef) * actor_loss
+                actor_loss = (actor_loss * weights).sum() / weights.sum()
 
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
@@ -497,12 +511,13 @@ class ContrastiveRL(OffPolicyAlgorithm):
         actor_losses = []
         for _ in range(gradient_steps):
             data = self._augment(self.replay_buffer.sample(batch_size, env=self._vec_normalize_env))
-            states = self.policy.state(data.observations)
-            rows, goal_index, weights = self._actor_batch(len(data.goals), data.goals.device)
-            features = self._actor_features(states, data.goals, rows, goal_index, state_features=None, goal_features=None)
-            distribution = self.actor.action_dist.proba_distribution(*self.actor.dist_params_from_features(features))
-            log_prob = distribution.log_prob(data.actions[rows])
-            actor_loss = -(log_prob * weights).sum() / weights.sum()
+            with autocast(self.device, self.precision):
+                states = self.policy.state(data.observations)
+                rows, goal_index, weights = self._actor_batch(len(data.goals), data.goals.device)
+                features = self._actor_features(states, data.goals, rows, goal_index, state_features=None, goal_features=None)
+                distribution = self.actor.action_dist.proba_distribution(*self.actor.dist_params_from_features(features))
+                log_prob = distribution.log_prob(data.actions[rows])
+                actor_loss = -(log_prob * weights).sum() / weights.sum()
             self.actor.optimizer.zero_grad()
             actor_loss.backward()
             self.actor.optimizer.step()

@@ -22,6 +22,7 @@ from torch import nn
 
 from sb3_contrastive.common.decoders import HA_SCHMIDHUBER_CHANNELS, IMAGE_SIZE, ImageDecoder
 from sb3_contrastive.common.energies import ENERGIES, energy
+from sb3_contrastive.common.precision import full_precision
 from sb3_contrastive.common.spaces import ACHIEVED_GOAL_KEY, GOAL_KEY, STATE_KEYS, check_goal_env_spaces
 from sb3_contrastive.common.towers import create_tower
 
@@ -133,11 +134,13 @@ class ContrastiveActor(Actor):
         :return: The mean and the log std of the Gaussian before the tanh
         """
         latent_pi = self.latent_pi(features)
+        # float32 outputs also under bfloat16 autocast: the tanh-Gaussian's log-probabilities need them.
+        raw_log_std = self.log_std(latent_pi).float()  # type: ignore[operator]
         if self.std_parameterization == "softplus":
-            log_std = th.log(F.softplus(self.log_std(latent_pi)) + self.min_std)  # type: ignore[operator]
+            log_std = th.log(F.softplus(raw_log_std) + self.min_std)
         else:
-            log_std = th.clamp(self.log_std(latent_pi), np.log(self.min_std), LOG_STD_MAX)  # type: ignore[operator]
-        return self.mu(latent_pi), log_std
+            log_std = th.clamp(raw_log_std, np.log(self.min_std), LOG_STD_MAX)
+        return self.mu(latent_pi).float(), log_std
 
     def action_log_prob_from_features(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
@@ -238,7 +241,7 @@ class ContrastiveCritic(BaseModel):
         )
 
     def _represent(self, heads: nn.ModuleList, inputs: th.Tensor) -> th.Tensor:
-        representations = th.stack([head(inputs) for head in heads])
+        representations = th.stack([head(inputs) for head in heads]).float()  # float32 also under bfloat16 autocast
         return F.normalize(representations, dim=-1) if self.normalize_repr else representations
 
     def state_features(self, obs: PyTorchObs) -> th.Tensor:
@@ -517,14 +520,15 @@ class FutureImageModel(GoalDensityModel):
         :param pairwise: If True, every row's density at every goal; else row ``i`` at goal ``i`` only
         :return: ``(n_critics, B, B)`` log-densities ``L[n, i, j] = log p_n(g_j | s_i, a_i)``, or their diagonal
         """
-        means = self.mean_goal(phi).flatten(2)
-        if pairwise:  # |g - m|^2 as |g|^2 + |m|^2 - 2 m.g: B x B pairs without a B x B x pixels tensor
-            squared = psi.square().sum(-1)[:, None] + means.square().sum(-1)[..., None] - 2 * means @ psi.transpose(1, 2)
-            squared = squared.clamp(min=0.0)
-        else:
-            squared = (psi - means).square().sum(-1)
-        log_std = self.log_std().reshape(-1, *[1] * (squared.dim() - 1))
-        return -0.5 * squared * th.exp(-2 * log_std) - means.shape[-1] * (log_std + 0.5 * np.log(2 * np.pi))
+        means = self.mean_goal(phi).flatten(2).float()
+        with full_precision(means):  # float32 sums over the pixels, also under bfloat16 autocast
+            if pairwise:  # |g - m|^2 as |g|^2 + |m|^2 - 2 m.g: B x B pairs without a B x B x pixels tensor
+                squared = psi.square().sum(-1)[:, None] + means.square().sum(-1)[..., None] - 2 * means @ psi.transpose(1, 2)
+                squared = squared.clamp(min=0.0)
+            else:
+                squared = (psi - means).square().sum(-1)
+            log_std = self.log_std().reshape(-1, *[1] * (squared.dim() - 1))
+            return -0.5 * squared * th.exp(-2 * log_std) - means.shape[-1] * (log_std + 0.5 * np.log(2 * np.pi))
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
