@@ -670,6 +670,8 @@ def _at_milestones(summaries: list[dict[str, Any]], milestones: Iterable[int]) -
 
 
 MILESTONE_CURVES = ("curve_success_any", "curve_success_final", "curve_time_at_goal", "curve_final_distance")
+# The curves that the report plots, one row of panels each, and their axis labels.
+CURVE_METRICS = {"curve_success_any": "success rate (any step)", "curve_success_final": "success rate (final step)"}
 
 
 def write_report(suite: Suite, results: Path) -> str:
@@ -688,8 +690,9 @@ def write_report(suite: Suite, results: Path) -> str:
     milestones = sorted({step for task in suite.tasks.values() for step in task.milestones})
     commands, machines = [], set()
     for env_id, task in suite.tasks.items():
-        # Success against env steps and, where the runs recorded it, against training wall-clock seconds.
-        fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
+        # Any-step (top) and final-step (bottom) success against env steps and, where the runs recorded it, against
+        # training wall-clock seconds.
+        fig, axes = plt.subplots(len(CURVE_METRICS), 2, figsize=(11, 3.4 * len(CURVE_METRICS)), squeeze=False)
         # The never-moving policy on each seed's evaluation episodes, where benchmarks.zero_action has written it.
         floors = {
             int(path.stem.rsplit("_", 1)[1]): json.loads(path.read_text())
@@ -720,23 +723,26 @@ def write_report(suite: Suite, results: Path) -> str:
             machines.update(s["machine"] for s in summaries if "machine" in s)
             # Runs stopped by a wall-clock budget evaluate different numbers of times: keep the common part.
             n_points = min(len(s["curve_success_any"]) for s in summaries)
-            curves = np.array([s["curve_success_any"][:n_points] for s in summaries])
-            mean, std = curves.mean(0), curves.std(0)
             x_axes = [np.array(summaries[0]["curve_timesteps"][:n_points])]
             if all("curve_train_seconds" in s for s in summaries):
                 x_axes.append(np.mean([s["curve_train_seconds"][:n_points] for s in summaries], axis=0) / 60)
-            for ax, x in zip(axes, x_axes, strict=False):
-                ax.plot(x, mean, label=f"{agent} ({len(summaries)} seeds)")
-                ax.fill_between(x, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.15)
+            for row, key in zip(axes, CURVE_METRICS, strict=True):
+                curves = np.array([s[key][:n_points] for s in summaries])
+                mean, std = curves.mean(0), curves.std(0)
+                for ax, x in zip(row, x_axes, strict=False):
+                    ax.plot(x, mean, label=f"{agent} ({len(summaries)} seeds)")
+                    ax.fill_between(x, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.15)
         if floors:
             n_points = min(len(floor) for floor in floors.values())
             floor = np.mean([floor[:n_points] for floor in floors.values()], axis=0)
             steps = np.arange(1, n_points + 1) * task.eval_freq
-            axes[0].plot(steps, floor, color="grey", linestyle="--", label=f"zero action (same episodes, {len(floors)} seeds)")
-        for ax, xlabel in zip(axes, ["env steps", "training wall-clock (minutes, mean over seeds)"], strict=True):
-            ax.set(xlabel=xlabel, ylabel="success rate (any step)", ylim=(-0.02, 1.02), title=env_id)
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
+            label = f"zero action (same episodes, {len(floors)} seeds)"
+            axes[0, 0].plot(steps, floor, color="grey", linestyle="--", label=label)
+        for row, ylabel in zip(axes, CURVE_METRICS.values(), strict=True):
+            for ax, xlabel in zip(row, ["env steps", "training wall-clock (minutes, mean over seeds)"], strict=True):
+                ax.set(xlabel=xlabel, ylabel=ylabel, ylim=(-0.02, 1.02), title=env_id)
+                ax.grid(alpha=0.3)
+                ax.legend(fontsize=7)
         fig.tight_layout()
         fig.savefig(results / f"curves_{env_id.replace('/', '_')}.png", dpi=120)
         plt.close(fig)

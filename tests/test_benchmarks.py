@@ -123,7 +123,8 @@ def test_report_pairs_each_seed_with_its_zero_action_floor(tmp_path):
         evaluations = np.arange(1, len(curve) + 1)
         summary = {"seed": seed, "steps": 10 * len(curve), "success_final": 0.0, "success_any": curve[-1],
                    "train_seconds": 1.0, "curve_timesteps": (10 * evaluations).tolist(),
-                   "curve_train_seconds": (60.0 * evaluations).tolist(), "curve_success_any": curve}  # fmt: skip
+                   "curve_train_seconds": (60.0 * evaluations).tolist(), "curve_success_any": curve,
+                   "curve_success_final": [0.0] * len(curve)}  # fmt: skip
         if agent == "contrastive_rl":  # the baseline's summaries predate time at goal
             summary["time_at_goal"] = 0.2 + 0.2 * seed
         (run / "summary.json").write_text(json.dumps(summary))
@@ -292,7 +293,8 @@ def test_report_draws_each_agents_final_distance_across_a_sweep(tmp_path):
             run = tmp_path / env_id.replace("/", "_") / agent / f"seed_{seed}"
             run.mkdir(parents=True)
             summary = {"seed": seed, "steps": 100, "success_final": 0.0, "success_any": 0.0, "train_seconds": 1.0,
-                       "final_distance": distance, "curve_timesteps": [50, 100], "curve_success_any": [0.0, 0.0]}  # fmt: skip
+                       "final_distance": distance, "curve_timesteps": [50, 100], "curve_success_any": [0.0, 0.0],
+                       "curve_success_final": [0.0, 0.0]}  # fmt: skip
             (run / "summary.json").write_text(json.dumps(summary))
     write_report(suite, tmp_path)
     points = final_distances(suite, tmp_path)
