@@ -44,7 +44,7 @@ import numpy as np
 from torch import nn
 
 from sb3_contrastive.common.checkpoints import latest_checkpoint
-from sb3_contrastive.crl.crl import CRITIC_LOSSES, GCBC, JAXGCRL, STABLE_CRL
+from sb3_contrastive.crl.crl import CRITIC_LOSSES, GCBC, JAXGCRL, STABLE_CRL, TD_INFONCE
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
@@ -163,7 +163,8 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     "sac_her_8envs_utd_1_8": ("sac_her", SAC_HER_8ENVS_UTD_1_8),
     # The same on the sawyer tasks: HER samples once every env has ended an episode, and 8 of 150 steps take 1,200.
     "sac_her_8envs_utd_1_8_sawyer": ("sac_her", {**SAC_HER_8ENVS_UTD_1_8, "learning_starts": 8 * 150}),
-    # The later contrastive-RL recipes (sb3_contrastive.crl.JAXGCRL and STABLE_CRL; TD InfoNCE is the loss above).
+    # The later contrastive-RL recipes (sb3_contrastive.crl.JAXGCRL and STABLE_CRL; TD InfoNCE's loss is above, its
+    # recipe below).
     # STABLE_CRL runs at each task's own width: its 4 x 1024 towers take ~60x the arithmetic of [64, 64] per update.
     "contrastive_rl_jaxgcrl": ("contrastive_rl", JAXGCRL),
     **{
@@ -191,6 +192,16 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     "contrastive_rl_stable": (
         "contrastive_rl",
         {**STABLE_CRL, "policy_kwargs": {k: v for k, v in STABLE_CRL["policy_kwargs"].items() if k != "net_arch"}},
+    ),
+    # TD InfoNCE as its code sets it (sb3_contrastive.crl.TD_INFONCE) at each task's own width, on the package
+    # defaults and its code's gamma 0.99 (the reach entries' are JAXGCRL at 0.9).
+    "contrastive_rl_td_infonce_code": (
+        "contrastive_rl",
+        merge_settings(
+            PAPER_NCE,
+            {**TD_INFONCE, "policy_kwargs": {k: v for k, v in TD_INFONCE["policy_kwargs"].items() if k != "net_arch"}},
+            {"gamma": 0.99},
+        ),
     ),
     # The data axis: the FetchPush entry's collection (64 env steps a rollout) over other numbers of envs, with fewer
     # updates per env step.
@@ -434,6 +445,7 @@ SUITES = {
         agents=[
             "contrastive_rl",
             "contrastive_rl_td_infonce",
+            "contrastive_rl_td_infonce_code",
             "contrastive_rl_jaxgcrl",
             "contrastive_rl_stable",
             "sac_her",

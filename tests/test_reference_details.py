@@ -202,3 +202,46 @@ def test_td_infonce_reads_the_goal_in_phi_and_its_zip_keeps_that(tmp_path):
     th.testing.assert_close(loaded.critic.phi(obs, actions), model.critic.phi(obs, actions))
     with pytest.raises(ValueError, match="td_infonce"):
         ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, "policy_kwargs": {"goal_conditioned_critic": True}})
+
+
+def test_td_infonce_preset_builds_what_its_code_sets(tmp_path):
+    from sb3_contrastive.crl import TD_INFONCE
+
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, **TD_INFONCE}).learn(300)
+    assert (model.loss, model.random_goal_fraction, model.double_actor_batch, model.ent_coef) == (
+        "td_infonce",
+        1.0,
+        False,
+        0.0,
+    )
+    assert model.policy.normalize_repr and model.policy.n_critics == 2 and model.policy.goal_conditioned_critic
+    obs = {key: th.as_tensor(value)[None] for key, value in make_point_env().reset(seed=0)[0].items()}
+    phi, psi = model.critic.phi(obs, th.zeros(1, 2)), model.critic.psi(obs)
+    assert phi.shape == psi.shape == (2, 1, 16)
+    th.testing.assert_close(phi.norm(dim=-1), th.ones(2, 1))  # unit norm: cosine logits at temperature 1
+    for head in model.critic.phi_heads:
+        assert [layer.out_features for layer in linear_layers(head)] == [512] * 4 + [16]
+    # Its actor learns at 5e-5, its critic at learning_rate, and a loaded zip goes on so.
+    assert [g["lr"] for g in model.actor.optimizer.param_groups] == [5e-5]
+    assert [g["lr"] for g in model.critic.optimizer.param_groups] == [3e-4]
+    model.train(gradient_steps=1, batch_size=32)  # its scalars, before any dump clears them
+    assert model.logger.name_to_value["train/actor_learning_rate"] == 5e-5
+    model.save(tmp_path / "td_infonce")
+    loaded = ContrastiveRL.load(tmp_path / "td_infonce", env=make_point_env()).learn(100, reset_num_timesteps=False)
+    assert [g["lr"] for g in loaded.actor.optimizer.param_groups] == [5e-5]
+
+
+def test_actor_learning_rate_follows_its_own_schedule():
+    model = ContrastiveRL(
+        "MultiInputPolicy", make_point_env(), **{**FAST, "learning_rate": 1e-3, "actor_learning_rate": lambda p: 1e-4 * p}
+    )
+    model.learn(300)
+    progress = model._current_progress_remaining
+    assert model.actor.optimizer.param_groups[0]["lr"] == pytest.approx(1e-4 * progress)
+    assert model.critic.optimizer.param_groups[0]["lr"] == 1e-3
+    # Without it, the actor learns at learning_rate, and no actor scalar is logged.
+    default = ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, "learning_rate": 1e-3}).learn(300)
+    default.train(gradient_steps=1, batch_size=32)
+    assert default.actor.optimizer.param_groups[0]["lr"] == 1e-3
+    assert "train/learning_rate" in default.logger.name_to_value
+    assert "train/actor_learning_rate" not in default.logger.name_to_value

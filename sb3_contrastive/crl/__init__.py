@@ -1,4 +1,4 @@
-from sb3_contrastive.crl.crl import GCBC, JAXGCRL, PAPER_CODE, PAPER_TABLE_2, STABLE_CRL, ContrastiveRL
+from sb3_contrastive.crl.crl import GCBC, JAXGCRL, PAPER_CODE, PAPER_TABLE_2, STABLE_CRL, TD_INFONCE, ContrastiveRL
 from sb3_contrastive.crl.policies import ContrastivePolicy, MultiInputPolicy
 
 __all__ = [
@@ -7,6 +7,7 @@ __all__ = [
     "PAPER_CODE",
     "PAPER_TABLE_2",
     "STABLE_CRL",
+    "TD_INFONCE",
     "ContrastivePolicy",
     "ContrastiveRL",
     "MultiInputPolicy",

@@ -18,7 +18,7 @@ from stable_baselines3.common.preprocessing import is_image_space, preprocess_ob
 from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.torch_layers import CombinedExtractor
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import configure_logger, polyak_update
+from stable_baselines3.common.utils import FloatSchedule, configure_logger, polyak_update, update_learning_rate
 from torch import nn
 
 from sb3_contrastive.common.augmentations import random_shift
@@ -71,6 +71,12 @@ PAPER_CODE: dict[str, Any] = {
 #   layer norm, the towers' output layers initialised at +-1e-12, 16-d representations, twin critics, 4 hidden
 #   layers of 1024, and the actor on each row's own future goal, with the paper's binary NCE. Its code also
 #   adds behaviour cloning (0.05) and image crops for its offline data; neither is part of this preset.
+# - TD InfoNCE (Zheng et al. 2024, td_infonce/config.py, networks.py, learning.py): its loss with twin critics,
+#   unit-norm 16-d representations (cosine logits at temperature 1: repr_norm, repr_norm_temp), 4 hidden layers of
+#   512, the actor on random goals only (random_goals=1), no entropy term, and an actor learning rate of 5e-5
+#   against the critic's 3e-4. Two of its details differ here: its random goals are the current states of other
+#   episodes (its batches stack trajectories at one time step), here other rows' future goals; and its layers start
+#   at VarianceScaling(1, fan_in, uniform), here PyTorch's. Its Fetch goal is the whole state (FetchStateGoal).
 JAXGCRL: dict[str, Any] = {
     "loss": "cpc",
     "logsumexp_coef": 0.1,
@@ -82,6 +88,14 @@ JAXGCRL: dict[str, Any] = {
 # Goal-conditioned behaviour cloning, the paper's GCBC baseline (its code's use_gcbc): the actor clones the buffer's
 # actions under each transition's own future goals; no critic is trained.
 GCBC: dict[str, Any] = {"bc_coef": 1.0, "random_goal_fraction": 0.0, "double_actor_batch": False, "ent_coef": 0.0}
+TD_INFONCE: dict[str, Any] = {
+    "loss": "td_infonce",
+    "actor_learning_rate": 5e-5,
+    "random_goal_fraction": 1.0,
+    "double_actor_batch": False,
+    "ent_coef": 0.0,
+    "policy_kwargs": {"normalize_repr": True, "repr_dim": 16, "n_critics": 2, "net_arch": [512] * 4},
+}
 STABLE_CRL: dict[str, Any] = {
     "loss": "nce",
     "random_goal_fraction": 0.0,
@@ -104,6 +118,8 @@ class ContrastiveRL(OffPolicyAlgorithm):
         (if registered in Gymnasium, can be str; can be None for loading trained models)
     :param learning_rate: Adam learning rate of the actor, the critic and the entropy coefficient
         (can be a function of the remaining progress)
+    :param actor_learning_rate: The actor's own learning rate, or schedule (TD InfoNCE's code: 5e-5 against its
+        critic's 3e-4); None: ``learning_rate``
     :param buffer_size: Size of the replay buffer, in stored states
     :param learning_starts: How many random-action steps to collect before learning starts
     :param batch_size: Minibatch size B of each gradient update (each batch gives B^2 critic pairs)
@@ -175,6 +191,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
         policy: str | type[ContrastivePolicy],
         env: GymEnv | str | None,
         learning_rate: float | Schedule = 3e-4,
+        actor_learning_rate: float | Schedule | None = None,
         buffer_size: int = 1_000_000,
         learning_starts: int = 10_000,
         batch_size: int = 256,
@@ -232,6 +249,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
             supported_action_spaces=(spaces.Box,),
             support_multi_env=True,
         )
+        self.actor_learning_rate = actor_learning_rate
         self.loss = loss
         self.logsumexp_coef = logsumexp_coef
         self.tau = tau
@@ -326,6 +344,20 @@ class ContrastiveRL(OffPolicyAlgorithm):
             self.ent_coef_tensor = th.tensor(float(self.ent_coef), device=self.device)
         if self.random_state is not None:  # a loaded model: its generators go on from where they were saved
             set_random_state(self.random_state, self.action_space)
+
+    def _setup_lr_schedule(self) -> None:
+        super()._setup_lr_schedule()
+        lr = self.actor_learning_rate
+        self.actor_lr_schedule = self.lr_schedule if lr is None else FloatSchedule(lr)
+
+    def _update_learning_rate(self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer) -> None:
+        optimizers = optimizers if isinstance(optimizers, list) else [optimizers]
+        super()._update_learning_rate([optimizer for optimizer in optimizers if optimizer is not self.actor.optimizer])
+        if self.actor.optimizer in optimizers:
+            actor_lr = self.actor_lr_schedule(self._current_progress_remaining)
+            update_learning_rate(self.actor.optimizer, actor_lr)
+            if self.actor_learning_rate is not None:
+                self.logger.record("train/actor_learning_rate", actor_lr)
 
     def _setup_replay_buffer(self) -> None:
         if self.replay_buffer is not None:
