@@ -14,7 +14,9 @@ from torch import nn
 from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.common.evaluation import evaluate_success
 from sb3_contrastive.common.losses import nce_loss
-from sb3_contrastive.common.precision import autocast
+from sb3_contrastive.common.precision import PRECISIONS, autocast
+from sb3_contrastive.crl import GCBC
+from sb3_contrastive.crl.crl import CRITIC_LOSSES
 
 IMAGE_ENV = "sb3_contrastive/PointSpiral11x11Image-v0"
 
@@ -151,3 +153,29 @@ def test_learns_point_reach_in_bfloat16():
     env = gym.make(env_id)
     env.reset(seed=200)
     assert evaluate_success(model, env, n_eval_episodes=50)["success_any"] >= 0.7
+
+
+@pytest.mark.parametrize("loss", [*CRITIC_LOSSES, "gcbc"])
+def test_every_objective_takes_the_float32_step_in_bfloat16(loss):
+    settings = dict(GCBC) if loss == "gcbc" else {"loss": loss}
+    models = []
+    for precision in PRECISIONS:
+        model = ContrastiveRL(
+            "MultiInputPolicy",
+            gym.make("sb3_contrastive/PointReach-v0"),
+            learning_starts=10**9,
+            batch_size=64,
+            buffer_size=2_000,
+            precision=precision,
+            policy_kwargs=dict(net_arch=[64, 64], repr_dim=16),
+            seed=0,
+            device="cpu",
+            **settings,
+        ).learn(600)
+        th.manual_seed(1)  # the same batch for both
+        model.train(gradient_steps=1, batch_size=64)
+        models.append(model.logger.name_to_value)
+    key = "train/actor_loss" if loss == "gcbc" else "train/critic_loss"
+    # The first step's losses, from the same weights and batch: bfloat16's rounding (see above) apart.
+    assert models[1][key] == pytest.approx(models[0][key], rel=0.03, abs=1e-3)
+    assert models[1][key] != models[0][key], "bfloat16 rounded nothing: the step ran in float32"
