@@ -119,8 +119,14 @@ sb3_contrastive/PointSpiral11x11Image-v0: &point_maze_image
   gradient_steps: 64
   ent_coef: 'auto'
   target_entropy: 0.0
-  # The actor reads the critic's CNN features, as above.
-  policy_kwargs: "dict(actor_encoder='critic')"
+  # The paper's binary NCE (and CPC with its logsumexp penalty) collapses here: 14 of the image's 4,096 pixels move,
+  # and in 50 updates the critic settles at one logit for every pair, log(1 / 255), where it stayed for 51,600 env
+  # steps (~10k updates). Backward InfoNCE without the penalty (its free constant is per goal, which the actor's
+  # choice of action does not see) on images minus their running mean separates positives within 100 updates
+  # (benchmarks/RESULTS.md, "The image maze"). The actor reads the critic's CNN features, as above.
+  loss: 'cpc_backward'
+  logsumexp_coef: 0.0
+  policy_kwargs: "dict(actor_encoder='critic', center_images=True)"
 
 sb3_contrastive/PointNineRoomsImage-v0:
   <<: *point_maze_image

@@ -18,7 +18,13 @@ from stable_baselines3.common.preprocessing import is_image_space, preprocess_ob
 from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.torch_layers import CombinedExtractor
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import FloatSchedule, configure_logger, polyak_update, update_learning_rate
+from stable_baselines3.common.utils import (
+    FloatSchedule,
+    configure_logger,
+    get_parameters_by_name,
+    polyak_update,
+    update_learning_rate,
+)
 from torch import nn
 
 from sb3_contrastive.common.augmentations import random_shift
@@ -321,6 +327,9 @@ class ContrastiveRL(OffPolicyAlgorithm):
         self.actor = self.policy.actor
         self.critic = self.policy.critic
         self.critic_target = self.policy.critic_target
+        if self.critic_target is not None:
+            self._critic_running_stats = get_parameters_by_name(self.critic, ["running_"])
+            self._critic_target_running_stats = get_parameters_by_name(self.critic_target, ["running_"])
         self._convert_train_freq()
         # Without an env (e.g. `load` for evaluation) no buffer is allocated; `_setup_learn` builds it when needed.
         if self.env is not None:
@@ -498,6 +507,8 @@ class ContrastiveRL(OffPolicyAlgorithm):
             self.actor.optimizer.step()
             if self.critic_target is not None:
                 polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+                # Running statistics (batch norm's, ImageCentering's) are copied, as SB3's SAC copies batch norm's.
+                polyak_update(self._critic_running_stats, self._critic_target_running_stats, 1.0)
 
             if self.ent_coef_optimizer is not None and self.log_ent_coef is not None:
                 ent_coef_loss = -(self.log_ent_coef * (log_prob.detach() + self.target_entropy)).mean()
@@ -883,7 +894,14 @@ class ContrastiveRL(OffPolicyAlgorithm):
                 raise ValueError(f"The replay buffer in {path} {what}: load a buffer saved by this configuration.")
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor", "critic", "critic_target"]
+        return [
+            *super()._excluded_save_params(),
+            "actor",
+            "critic",
+            "critic_target",
+            "_critic_running_stats",
+            "_critic_target_running_stats",
+        ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts = ["policy", "actor.optimizer", "critic.optimizer"]

@@ -22,6 +22,7 @@ from torch import nn
 
 from sb3_contrastive.common.decoders import HA_SCHMIDHUBER_CHANNELS, IMAGE_SIZE, ImageDecoder
 from sb3_contrastive.common.energies import ENERGIES, energy
+from sb3_contrastive.common.extractors import CenteredCombinedExtractor
 from sb3_contrastive.common.precision import full_precision
 from sb3_contrastive.common.spaces import ACHIEVED_GOAL_KEY, GOAL_KEY, STATE_KEYS, check_goal_env_spaces
 from sb3_contrastive.common.towers import create_tower
@@ -613,6 +614,8 @@ class ContrastivePolicy(BasePolicy):
     :param features_extractor_class: Features extractor class of every network input
         (``CombinedExtractor`` flattens vectors and runs the Nature CNN on images)
     :param features_extractor_kwargs: Its keyword arguments
+    :param center_images: Whether every CNN reads its images minus their running mean image
+        (``CenteredCombinedExtractor`` in place of ``CombinedExtractor``; the image-maze yaml entries)
     :param normalize_images: Whether to divide image observations by 255
     :param optimizer_class: Optimizer class of the actor and of the critic
     :param optimizer_kwargs: Its keyword arguments, excluding the learning rate
@@ -652,11 +655,19 @@ class ContrastivePolicy(BasePolicy):
         achieved_goal_key: str = ACHIEVED_GOAL_KEY,
         features_extractor_class: type[BaseFeaturesExtractor] = CombinedExtractor,
         features_extractor_kwargs: dict[str, Any] | None = None,
+        center_images: bool = False,
         normalize_images: bool = True,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ):
         check_goal_env_spaces(observation_space, action_space, state_keys, goal_key, achieved_goal_key)
+        if center_images:
+            if not issubclass(features_extractor_class, CombinedExtractor):
+                raise ValueError(
+                    "center_images subtracts the running mean image before CombinedExtractor's CNNs, but the "
+                    f"features extractor is {features_extractor_class.__name__}: keep the default extractor with it."
+                )
+            features_extractor_class = CenteredCombinedExtractor
         if weight_init not in WEIGHT_INITS:
             raise ValueError(f"Unknown weight_init {weight_init!r}: choose one of {WEIGHT_INITS}.")
         if optimizer_kwargs is None and optimizer_class is th.optim.Adam:
@@ -697,6 +708,7 @@ class ContrastivePolicy(BasePolicy):
                 "use actor_encoder='own' with goal_conditioned_critic."
             )
         self.actor_encoder = actor_encoder
+        self.center_images = center_images
         self.actor_min_std = actor_min_std
         self.actor_std = actor_std
         self.weight_init = weight_init
@@ -838,6 +850,7 @@ class ContrastivePolicy(BasePolicy):
             achieved_goal_key=self.achieved_goal_key,
             features_extractor_class=self.features_extractor_class,
             features_extractor_kwargs=self.features_extractor_kwargs,
+            center_images=self.center_images,
             normalize_images=self.normalize_images,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
