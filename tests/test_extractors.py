@@ -4,6 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from stable_baselines3 import SAC, HerReplayBuffer
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.torch_layers import FlattenExtractor
 
@@ -109,3 +110,25 @@ def test_the_image_maze_critic_learns_with_the_entrys_settings_and_collapses_wit
     _, entry = load_hyperparams(IMAGE_ENV, "contrastive_rl")
     entry = {key: value for key, value in entry.items() if key in ("loss", "logsumexp_coef", "policy_kwargs")}
     assert critic_separation(entry, 150) > 1.0
+
+
+def test_sb3_sac_takes_the_centered_extractor_and_its_target_copies_the_means():
+    # An SB3 features extractor like any other: SAC + HER on the image maze, whose target critic copies "running_"
+    # statistics (batch norm's) after each update, and so the means too.
+    model = SAC(
+        "MultiInputPolicy",
+        gym.make(IMAGE_ENV),
+        replay_buffer_class=HerReplayBuffer,
+        buffer_size=300,
+        learning_starts=250,
+        batch_size=16,
+        policy_kwargs=dict(features_extractor_class=CenteredCombinedExtractor),
+        seed=0,
+        device="cpu",
+    ).learn(300)
+    online = [m for m in model.critic.modules() if isinstance(m, ImageCentering)]
+    target = [m for m in model.critic_target.modules() if isinstance(m, ImageCentering)]
+    assert len(online) == len(target) == 3  # observation, achieved and desired goal
+    for o, t in zip(online, target, strict=True):
+        assert int(o.num_batches_tracked) > 0
+        th.testing.assert_close(o.running_mean, t.running_mean)
