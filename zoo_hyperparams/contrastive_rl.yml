@@ -58,7 +58,9 @@ FetchPickAndPlace-v4:
 
 # Image Fetch (64x64 camera images; the goal is an image of the scene at the goal). Image-task settings
 # of Table 2: train-collect interval 64 and a learned entropy coefficient, towards the paper code's target
-# entropy of 0 (its config.py; not -dim(a)). Not measured here: image runs need a GPU to reach their budgets.
+# entropy of 0 (its config.py; not -dim(a)). Not measured here. On the image maze the paper's NCE on raw images
+# collapsed to one logit for every pair, and these entries keep it: where little of a scene moves, try the maze
+# entries' loss='cpc_backward', logsumexp_coef=0.0 and center_images=True (benchmarks/RESULTS.md, "The image maze").
 sb3_contrastive/FetchReachImage-v0: &fetch_image
   n_timesteps: !!float 1e6
   policy: 'MultiInputPolicy'
