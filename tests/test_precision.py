@@ -9,6 +9,7 @@ import pytest
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.utils import set_random_seed
 from torch import nn
 
 from sb3_contrastive import ContrastiveRL
@@ -21,7 +22,7 @@ from sb3_contrastive.crl.crl import CRITIC_LOSSES
 IMAGE_ENV = "sb3_contrastive/PointSpiral11x11Image-v0"
 
 
-def twins(env_id: str, steps: int) -> tuple[ContrastiveRL, ContrastiveRL]:
+def twins(env_id: str, steps: int, **settings) -> tuple[ContrastiveRL, ContrastiveRL]:
     """:return: a float32 and a bfloat16 model of the same initial weights, sharing one buffer of random steps"""
     models = [
         ContrastiveRL(
@@ -34,8 +35,9 @@ def twins(env_id: str, steps: int) -> tuple[ContrastiveRL, ContrastiveRL]:
             policy_kwargs=dict(net_arch=[64, 64], repr_dim=16),
             seed=0,
             device="cpu",
+            **settings,
         )
-        for precision in ("float32", "bfloat16")
+        for precision in PRECISIONS
     ]
     models[0].learn(steps)
     models[1].replay_buffer = models[0].replay_buffer
@@ -159,20 +161,8 @@ def test_learns_point_reach_in_bfloat16():
 def test_every_objective_takes_the_float32_step_in_bfloat16(loss):
     settings = dict(GCBC) if loss == "gcbc" else {"loss": loss}
     models = []
-    for precision in PRECISIONS:
-        model = ContrastiveRL(
-            "MultiInputPolicy",
-            gym.make("sb3_contrastive/PointReach-v0"),
-            learning_starts=10**9,
-            batch_size=64,
-            buffer_size=2_000,
-            precision=precision,
-            policy_kwargs=dict(net_arch=[64, 64], repr_dim=16),
-            seed=0,
-            device="cpu",
-            **settings,
-        ).learn(600)
-        th.manual_seed(1)  # the same batch for both
+    for model in twins("sb3_contrastive/PointReach-v0", 600, **settings):
+        set_random_seed(1)  # the same batch for both (the buffer draws with numpy, the actor with torch)
         model.train(gradient_steps=1, batch_size=64)
         models.append(model.logger.name_to_value)
     key = "train/actor_loss" if loss == "gcbc" else "train/critic_loss"
