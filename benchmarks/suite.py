@@ -131,9 +131,10 @@ REACH_AND_STAY_RECIPES = {
 # JAXGCRL's choices undone one at a time, and the -L2 energy alone (PointReach's fix).
 REACH_AND_STAY_ABLATIONS = (*(f"contrastive_rl_jaxgcrl_{name}" for name in JAXGCRL_ABLATIONS), "contrastive_rl_nce_l2")
 REACH_AND_STAY_SHORT_HORIZON = ("contrastive_rl_nce_l2_gamma_0_9", "contrastive_rl_jaxgcrl_gamma_0_9")
-# The data axis of the ladder: (envs, k) of an update-to-data ratio of 1/k, besides the FetchPush entry's (4, 2); env
+# The data axis of the ladder: (envs, k) of an update-to-data ratio of 1/k, besides the FetchPush entry's (4, 2): the
+# paper code's ratio (4 actors, samples_per_insert 256 at batch 256: one update per env step) and fewer updates; env
 # steps of one rollout over all envs, as the entry collects them (4 envs x 16).
-DATA_AXIS = ((4, 4), (4, 8), (8, 2), (8, 4), (8, 8))
+DATA_AXIS = ((4, 1), (4, 4), (4, 8), (8, 2), (8, 4), (8, 8))
 ROLLOUT_STEPS = 64
 # The contrastive objectives besides the default's NCE (the model-based baseline's density is its own agent).
 OTHER_CONTRASTIVE_LOSSES = [loss for loss in CRITIC_LOSSES if loss not in ("nce", "model_based")]
@@ -203,8 +204,8 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
             {"gamma": 0.99},
         ),
     ),
-    # The data axis: the FetchPush entry's collection (64 env steps a rollout) over other numbers of envs, with fewer
-    # updates per env step.
+    # The data axis: the FetchPush entry's collection (64 env steps a rollout) over other numbers of envs and updates
+    # per env step.
     **{
         f"contrastive_rl_{n_envs}envs_utd_1_{k}": (
             "contrastive_rl",
@@ -434,12 +435,19 @@ SUITES = {
             "sb3_contrastive/PointReach-v0": Task(10_000, 1_000, eval_episodes=30),
             "FetchReach-v4": Task(8_000, 1_000, eval_episodes=30),
             # The push rung: the best two of the reach rungs and the reach-and-stay fix, on the shipped entry's envs,
-            # goal and UTD. The shipped entry's own runs at this protocol are fetch_push_60's (evaluated every 10k).
+            # goal and UTD, and the shipped entry at the paper code's one update per env step (learning per env step
+            # is this rung's axis). The shipped entry's own runs at this protocol are fetch_push_60's (evaluated every
+            # 10k).
             "FetchPush-v4": Task(
                 150_000,
                 10_000,
                 checkpoint_freq=25_000,
-                agents=("contrastive_rl_jaxgcrl", "contrastive_rl_stable", "contrastive_rl_nce_l2"),
+                agents=(
+                    "contrastive_rl_jaxgcrl",
+                    "contrastive_rl_stable",
+                    "contrastive_rl_nce_l2",
+                    "contrastive_rl_4envs_utd_1_1",
+                ),
             ),
         },
         agents=[
