@@ -694,6 +694,30 @@ MILESTONE_CURVES = ("curve_success_any", "curve_success_final", "curve_time_at_g
 CURVE_METRICS = {"curve_success_any": "success rate (any step)", "curve_success_final": "success rate (final step)"}
 
 
+def plot_seeds(ax: plt.Axes, summaries: list[dict[str, Any]], key: str, x_key: str, scale: float, label: str) -> None:
+    """
+    Draw one agent's seeds: their mean and std where every seed has evaluated, and each longer run's remainder on
+    its own (thin, in the mean's colour). Runs stopped by a wall-clock budget evaluate different numbers of times.
+
+    :param ax: The axes
+    :param summaries: The seeds' ``summary.json`` contents
+    :param key: The curve to draw (``curve_success_any``, ...)
+    :param x_key: The curve of its x values (``curve_timesteps`` or ``curve_train_seconds``)
+    :param scale: Factor of the x values (1/60: seconds to minutes)
+    :param label: The mean's legend label
+    """
+    n_points = min(len(s[key]) for s in summaries)
+    curves = np.array([s[key][:n_points] for s in summaries])
+    mean, std = curves.mean(0), curves.std(0)
+    x = np.mean([s[x_key][:n_points] for s in summaries], axis=0) * scale
+    (line,) = ax.plot(x, mean, label=label)
+    ax.fill_between(x, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.15)
+    for s in summaries:
+        if len(s[key]) > n_points:
+            rest = slice(n_points - 1, None)
+            ax.plot(np.array(s[x_key][rest]) * scale, s[key][rest], color=line.get_color(), linewidth=0.8, alpha=0.6)
+
+
 def write_report(suite: Suite, results: Path) -> str:
     """
     Aggregate the summaries of a suite into ``table.md`` and one ``curves_<env>.png`` per task.
@@ -741,17 +765,12 @@ def write_report(suite: Suite, results: Path) -> str:
                 milestone_lines.append(f"| {env_id} | {agent} | " + " | ".join(_at_milestones(summaries, milestones)) + " |")
             commands.append(summaries[0].get("command", "").replace(f"{ROOT}/", ""))
             machines.update(s["machine"] for s in summaries if "machine" in s)
-            # Runs stopped by a wall-clock budget evaluate different numbers of times: keep the common part.
-            n_points = min(len(s["curve_success_any"]) for s in summaries)
-            x_axes = [np.array(summaries[0]["curve_timesteps"][:n_points])]
+            x_keys = {"curve_timesteps": 1.0}
             if all("curve_train_seconds" in s for s in summaries):
-                x_axes.append(np.mean([s["curve_train_seconds"][:n_points] for s in summaries], axis=0) / 60)
+                x_keys["curve_train_seconds"] = 1 / 60
             for row, key in zip(axes, CURVE_METRICS, strict=True):
-                curves = np.array([s[key][:n_points] for s in summaries])
-                mean, std = curves.mean(0), curves.std(0)
-                for ax, x in zip(row, x_axes, strict=False):
-                    ax.plot(x, mean, label=f"{agent} ({len(summaries)} seeds)")
-                    ax.fill_between(x, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.15)
+                for ax, (x_key, scale) in zip(row, x_keys.items(), strict=False):
+                    plot_seeds(ax, summaries, key, x_key, scale, label=f"{agent} ({len(summaries)} seeds)")
         if floors:
             n_points = min(len(floor) for floor in floors.values())
             floor = np.mean([floor[:n_points] for floor in floors.values()], axis=0)

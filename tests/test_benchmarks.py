@@ -20,6 +20,7 @@ from benchmarks.suite import (
     Task,
     final_distances,
     launch,
+    plot_seeds,
     suite_jobs,
     write_report,
 )
@@ -139,6 +140,26 @@ def test_report_pairs_each_seed_with_its_zero_action_floor(tmp_path):
     table = write_report(suite, tmp_path)
     assert "| +0.17 / +0.17 |" in table  # the mean of seed 0's +0.13 and seed 1's +0.20
     assert (tmp_path / "curves_FetchPush-v4.png").exists()
+
+
+def test_curves_keep_a_longer_seeds_remainder_beside_the_common_mean():
+    import matplotlib.pyplot as plt
+
+    short = {"curve_timesteps": [10, 20], "curve_train_seconds": [60.0, 120.0], "curve_success_any": [0.0, 0.2]}
+    long = {"curve_timesteps": [10, 20, 30, 40], "curve_train_seconds": [120.0, 180.0, 240.0, 300.0],
+            "curve_success_any": [0.2, 0.4, 0.6, 0.8]}  # fmt: skip
+    fig, (by_steps, by_minutes) = plt.subplots(1, 2)
+    plot_seeds(by_steps, [short, long], "curve_success_any", "curve_timesteps", 1.0, label="agent")
+    plot_seeds(by_minutes, [short, long], "curve_success_any", "curve_train_seconds", 1 / 60, label="agent")
+    mean, rest = by_steps.get_lines()
+    np.testing.assert_allclose(mean.get_xydata(), [[10, 0.1], [20, 0.3]])
+    # The longer seed goes on from its own last common evaluation, in the mean's colour.
+    np.testing.assert_allclose(rest.get_xydata(), [[20, 0.4], [30, 0.6], [40, 0.8]])
+    assert rest.get_color() == mean.get_color()
+    mean, rest = by_minutes.get_lines()
+    np.testing.assert_allclose(mean.get_xdata(), [1.5, 2.5])  # the seeds' mean wall-clock, in minutes
+    np.testing.assert_allclose(rest.get_xdata(), [3.0, 4.0, 5.0])
+    plt.close(fig)
 
 
 def test_image_eval_env_has_the_wrappers_sb3_gives_the_training_env():
