@@ -772,7 +772,8 @@ def write_report(suite: Suite, results: Path) -> str:
                 for ax, (x_key, scale) in zip(row, x_keys.items(), strict=False):
                     plot_seeds(ax, summaries, key, x_key, scale, label=f"{agent} ({len(summaries)} seeds)")
         if floors:
-            n_points = min(len(floor) for floor in floors.values())
+            # A floor file may hold more evaluations than this task's steps (another suite's, same episodes).
+            n_points = min(*(len(floor) for floor in floors.values()), task.steps // task.eval_freq)
             floor = np.mean([floor[:n_points] for floor in floors.values()], axis=0)
             steps = np.arange(1, n_points + 1) * task.eval_freq
             label = f"zero action (same episodes, {len(floors)} seeds)"
