@@ -48,8 +48,16 @@ def goal_accuracy(model: ContrastiveRL) -> float:
 
 @pytest.mark.parametrize("kind", ENERGIES)
 def test_every_energy_trains(kind, tmp_path):
-    model = ContrastiveRL("MultiInputPolicy", make_point_env(), learning_starts=10**9, batch_size=64, learning_rate=1e-3,
-                          policy_kwargs=dict(net_arch=[64, 64], repr_dim=16, energy=kind), seed=0, device="cpu")
+    model = ContrastiveRL(
+        "MultiInputPolicy",
+        make_point_env(),
+        learning_starts=10**9,
+        batch_size=64,
+        learning_rate=1e-3,
+        policy_kwargs=dict(net_arch=[64, 64], repr_dim=16, energy=kind),
+        seed=0,
+        device="cpu",
+    )
     model.learn(2_000)  # random actions fill the buffer
     before = goal_accuracy(model)
     model.train(gradient_steps=1_000, batch_size=64)

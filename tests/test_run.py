@@ -25,8 +25,9 @@ def test_learn_with_dummy_vec_env(n_envs):
 
 
 def test_learn_with_subproc_vec_env():
-    env = make_vec_env(PointReachEnv, n_envs=2, vec_env_cls=SubprocVecEnv, wrapper_class=TimeLimit,
-                       wrapper_kwargs=dict(max_episode_steps=20))
+    env = make_vec_env(
+        PointReachEnv, n_envs=2, vec_env_cls=SubprocVecEnv, wrapper_class=TimeLimit, wrapper_kwargs=dict(max_episode_steps=20)
+    )
     try:
         model = ContrastiveRL("MultiInputPolicy", env, **FAST).learn(300)
         assert model._n_updates > 0
@@ -54,8 +55,17 @@ def test_callbacks_progress_bar_and_loggers(tmp_path):
     assert sorted(p.name for p in (tmp_path / "ckpt").iterdir()) == ["crl_200_steps.zip", "crl_400_steps.zip"]
     assert list((tmp_path / "log").glob("events.out.tfevents.*"))
     logged = pd.read_csv(tmp_path / "log" / "progress.csv")
-    for name in ["train/critic_loss", "train/actor_loss", "train/binary_accuracy", "train/categorical_accuracy",
-                 "train/logits_pos", "train/logits_neg", "train/entropy", "rollout/success_rate", "eval/success_rate"]:
+    for name in [
+        "train/critic_loss",
+        "train/actor_loss",
+        "train/binary_accuracy",
+        "train/categorical_accuracy",
+        "train/logits_pos",
+        "train/logits_neg",
+        "train/entropy",
+        "rollout/success_rate",
+        "eval/success_rate",
+    ]:
         assert name in logged.columns, name
     assert logged["train/critic_loss"].notna().any()
 
@@ -193,8 +203,10 @@ def test_filtered_relabeling_keeps_exactly_the_rows_within_epsilon():
     data = model.replay_buffer.sample(256)
     states = model.policy.state(data.observations)
     with th.no_grad():
-        gap = (model.actor.log_prob(model.policy.actor_input(states, data.goals), data.actions)
-               - model.actor.log_prob(model.policy.actor_input(states, data.observations["desired_goal"]), data.actions)).abs()
+        gap = (
+            model.actor.log_prob(model.policy.actor_input(states, data.goals), data.actions)
+            - model.actor.log_prob(model.policy.actor_input(states, data.observations["desired_goal"]), data.actions)
+        ).abs()
     model.relabel_epsilon = float(gap.median())  # rows on both sides of epsilon
     kept = model._filter_relabelled(data)
     assert 0 < len(kept.actions) < 256
