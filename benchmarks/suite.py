@@ -449,6 +449,15 @@ SUITES = {
                     "contrastive_rl_4envs_utd_1_1",
                 ),
             ),
+            # The sawyer rung, on the paper code's 7-d goal: the push rung's winner (the shipped entry), the reach
+            # rungs' (JAXGCRL) and SAC + HER's sawyer setting. The shipped entry's 1M run was at 0.00 at 100k.
+            "sb3_contrastive/SawyerPushStateGoal-v0": Task(
+                100_000,
+                10_000,
+                checkpoint_freq=25_000,
+                seeds=(0, 1),
+                agents=("contrastive_rl", "contrastive_rl_jaxgcrl", "sac_her_8envs_utd_1_8_sawyer"),
+            ),
         },
         agents=[
             "contrastive_rl",
@@ -734,6 +743,16 @@ def write_report(suite: Suite, results: Path) -> str:
     milestones = sorted({step for task in suite.tasks.values() for step in task.milestones})
     commands, machines = [], set()
     for env_id, task in suite.tasks.items():
+        runs = {
+            agent: [
+                json.loads(p.read_text())
+                for p in sorted((results / env_id.replace("/", "_") / agent).glob("seed_*/summary.json"))
+            ]
+            for agent in task.agents or suite.agents
+        }
+        runs = {agent: summaries for agent, summaries in runs.items() if summaries}
+        if not runs:  # no figure of empty axes for a task none of whose jobs has run here
+            continue
         # Any-step (top) and final-step (bottom) success against env steps and, where the runs recorded it, against
         # training wall-clock seconds.
         fig, axes = plt.subplots(len(CURVE_METRICS), 2, figsize=(11, 3.4 * len(CURVE_METRICS)), squeeze=False)
@@ -742,13 +761,7 @@ def write_report(suite: Suite, results: Path) -> str:
             int(path.stem.rsplit("_", 1)[1]): json.loads(path.read_text())
             for path in results.glob(floor_file(results, env_id, "*").name)
         }
-        for agent in task.agents or suite.agents:
-            summaries = [
-                json.loads(p.read_text())
-                for p in sorted((results / env_id.replace("/", "_") / agent).glob("seed_*/summary.json"))
-            ]
-            if not summaries:
-                continue
+        for agent, summaries in runs.items():
             final, any_step = [s["success_final"] for s in summaries], [s["success_any"] for s in summaries]
             # Runs made before time at goal was measured lack it.
             at_goal = [s["time_at_goal"] for s in summaries if "time_at_goal" in s]
@@ -782,7 +795,8 @@ def write_report(suite: Suite, results: Path) -> str:
             for ax, xlabel in zip(row, ["env steps", "training wall-clock (minutes, mean over seeds)"], strict=True):
                 ax.set(xlabel=xlabel, ylabel=ylabel, ylim=(-0.02, 1.02), title=env_id)
                 ax.grid(alpha=0.3)
-                ax.legend(fontsize=7)
+                if ax.get_legend_handles_labels()[0]:  # the wall-clock axes are empty where runs did not record it
+                    ax.legend(fontsize=7)
         fig.tight_layout()
         fig.savefig(results / f"curves_{env_id.replace('/', '_')}.png", dpi=120)
         plt.close(fig)

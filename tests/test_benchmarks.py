@@ -142,6 +142,18 @@ def test_report_pairs_each_seed_with_its_zero_action_floor(tmp_path):
     assert (tmp_path / "curves_FetchPush-v4.png").exists()
 
 
+def test_report_draws_no_curves_for_a_task_with_no_runs(tmp_path):
+    suite = Suite({"FetchPush-v4": Task(20, 10), "FetchReach-v4": Task(20, 10)}, ["contrastive_rl"], [0])
+    run = tmp_path / "FetchPush-v4" / "contrastive_rl" / "seed_0"
+    run.mkdir(parents=True)
+    summary = {"seed": 0, "steps": 20, "success_final": 0.0, "success_any": 0.1, "train_seconds": 1.0,
+               "curve_timesteps": [10, 20], "curve_success_any": [0.0, 0.1], "curve_success_final": [0.0, 0.0]}  # fmt: skip
+    (run / "summary.json").write_text(json.dumps(summary))
+    table = write_report(suite, tmp_path)
+    assert "| FetchPush-v4 | contrastive_rl |" in table and "FetchReach-v4" not in table
+    assert [path.name for path in tmp_path.glob("curves_*.png")] == ["curves_FetchPush-v4.png"]
+
+
 def test_curves_keep_a_longer_seeds_remainder_beside_the_common_mean():
     import matplotlib.pyplot as plt
 
