@@ -703,6 +703,24 @@ MILESTONE_CURVES = ("curve_success_any", "curve_success_final", "curve_time_at_g
 CURVE_METRICS = {"curve_success_any": "success rate (any step)", "curve_success_final": "success rate (final step)"}
 
 
+def floor_curve(
+    floors: dict[int, list[float]], runs: dict[str, list[dict[str, Any]]], eval_freq: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """
+    The zero-action floor to draw beside a task's curves: its mean over the seeds' floors, at the evaluations that
+    the task's longest run reached (a floor file may hold more, written for another suite's runs on the same
+    episodes, and a wall-clock budget ends runs before their ``steps``).
+
+    :param floors: Seed -> the floor's any-step success at each evaluation
+    :param runs: Agent -> the summaries of its runs on the task
+    :param eval_freq: Env steps between two evaluations
+    :return: The env steps of the evaluations and the floor there
+    """
+    n_evaluations = max(len(summary["curve_timesteps"]) for summaries in runs.values() for summary in summaries)
+    n_points = min(n_evaluations, *(len(floor) for floor in floors.values()))
+    return np.arange(1, n_points + 1) * eval_freq, np.mean([floor[:n_points] for floor in floors.values()], axis=0)
+
+
 def plot_seeds(ax: plt.Axes, summaries: list[dict[str, Any]], key: str, x_key: str, scale: float, label: str) -> None:
     """
     Draw one agent's seeds: their mean and std where every seed has evaluated, and each longer run's remainder on
@@ -785,12 +803,8 @@ def write_report(suite: Suite, results: Path) -> str:
                 for ax, (x_key, scale) in zip(row, x_keys.items(), strict=False):
                     plot_seeds(ax, summaries, key, x_key, scale, label=f"{agent} ({len(summaries)} seeds)")
         if floors:
-            # A floor file may hold more evaluations than this task's steps (another suite's, same episodes).
-            n_points = min(*(len(floor) for floor in floors.values()), task.steps // task.eval_freq)
-            floor = np.mean([floor[:n_points] for floor in floors.values()], axis=0)
-            steps = np.arange(1, n_points + 1) * task.eval_freq
             label = f"zero action (same episodes, {len(floors)} seeds)"
-            axes[0, 0].plot(steps, floor, color="grey", linestyle="--", label=label)
+            axes[0, 0].plot(*floor_curve(floors, runs, task.eval_freq), color="grey", linestyle="--", label=label)
         for row, ylabel in zip(axes, CURVE_METRICS.values(), strict=True):
             for ax, xlabel in zip(row, ["env steps", "training wall-clock (minutes, mean over seeds)"], strict=True):
                 ax.set(xlabel=xlabel, ylabel=ylabel, ylim=(-0.02, 1.02), title=env_id)

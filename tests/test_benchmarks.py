@@ -19,6 +19,7 @@ from benchmarks.suite import (
     Suite,
     Task,
     final_distances,
+    floor_curve,
     launch,
     plot_seeds,
     suite_jobs,
@@ -140,6 +141,16 @@ def test_report_pairs_each_seed_with_its_zero_action_floor(tmp_path):
     table = write_report(suite, tmp_path)
     assert "| +0.17 / +0.17 |" in table  # the mean of seed 0's +0.13 and seed 1's +0.20
     assert (tmp_path / "curves_FetchPush-v4.png").exists()
+
+
+def test_the_floor_is_drawn_to_the_longest_runs_last_evaluation_and_no_further():
+    runs = {"a": [{"curve_timesteps": [10, 20, 30]}], "b": [{"curve_timesteps": [10, 20]}, {"curve_timesteps": [10]}]}
+    steps, floor = floor_curve({0: [0.1] * 10, 1: [0.3, 0.3, 0.5, 0.3]}, runs, eval_freq=10)
+    np.testing.assert_array_equal(steps, [10, 20, 30])  # the floors hold more evaluations than any run made
+    np.testing.assert_allclose(floor, [0.2, 0.2, 0.3])
+    steps, floor = floor_curve({0: [0.1, 0.2]}, runs, eval_freq=10)  # a floor shorter than the runs
+    np.testing.assert_array_equal(steps, [10, 20])
+    np.testing.assert_allclose(floor, [0.1, 0.2])
 
 
 def test_report_draws_no_curves_for_a_task_with_no_runs(tmp_path):
