@@ -437,7 +437,8 @@ SUITES = {
             # The push rung: the best two of the reach rungs and the reach-and-stay fix, on the shipped entry's envs,
             # goal and UTD, and the shipped entry at the paper code's one update per env step (learning per env step
             # is this rung's axis). The shipped entry's own runs at this protocol are fetch_push_60's (evaluated every
-            # 10k).
+            # 10k). TD InfoNCE's recipe, level with STABLE_CRL over the reach rungs, joined later: its paper
+            # reports online gains on Fetch push among others.
             "FetchPush-v4": Task(
                 150_000,
                 10_000,
@@ -445,6 +446,7 @@ SUITES = {
                 agents=(
                     "contrastive_rl_jaxgcrl",
                     "contrastive_rl_stable",
+                    "contrastive_rl_td_infonce_code",
                     "contrastive_rl_nce_l2",
                     "contrastive_rl_4envs_utd_1_1",
                 ),
