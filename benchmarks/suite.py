@@ -131,10 +131,11 @@ REACH_AND_STAY_RECIPES = {
 # JAXGCRL's choices undone one at a time, and the -L2 energy alone (PointReach's fix).
 REACH_AND_STAY_ABLATIONS = (*(f"contrastive_rl_jaxgcrl_{name}" for name in JAXGCRL_ABLATIONS), "contrastive_rl_nce_l2")
 REACH_AND_STAY_SHORT_HORIZON = ("contrastive_rl_nce_l2_gamma_0_9", "contrastive_rl_jaxgcrl_gamma_0_9")
-# The data axis of the ladder: (envs, k) of an update-to-data ratio of 1/k, besides the FetchPush entry's (4, 2): the
-# paper code's ratio (4 actors, samples_per_insert 256 at batch 256: one update per env step) and fewer updates; env
-# steps of one rollout over all envs, as the entry collects them (4 envs x 16).
-DATA_AXIS = ((4, 1), (4, 4), (4, 8), (8, 2), (8, 4), (8, 8))
+# The data axis of the ladder: (envs, k) of an update-to-data ratio of 1/k: the FetchPush entry's (4, 2) (its
+# fetch_push_60 runs had another machine; wall-clock points compare on one), the paper code's ratio (4 actors,
+# samples_per_insert 256 at batch 256: one update per env step) and fewer updates; env steps of one rollout over all
+# envs, as the entry collects them (4 envs x 16).
+DATA_AXIS = ((4, 1), (4, 2), (4, 4), (4, 8), (8, 2), (8, 4), (8, 8))
 ROLLOUT_STEPS = 64
 # The contrastive objectives besides the default's NCE (the model-based baseline's density is its own agent).
 OTHER_CONTRASTIVE_LOSSES = [loss for loss in CRITIC_LOSSES if loss not in ("nce", "model_based")]
@@ -476,7 +477,7 @@ SUITES = {
     ),
     # The ladder's data axis (benchmarks/RESULTS.md, "Learning per env step"): the FetchPush entry at other numbers of
     # envs and updates per env step, at fetch_push_60's protocol (60 minutes a run, two side by side), whose
-    # contrastive_rl runs are its (4 envs, 1/2) point.
+    # contrastive_rl runs are its (4 envs, 1/2) point on another machine.
     "data_axis": Suite(
         tasks={"FetchPush-v4": Task(4_000_000, 10_000, max_minutes=60)},
         agents=[f"contrastive_rl_{n_envs}envs_utd_1_{k}" for n_envs, k in DATA_AXIS],
