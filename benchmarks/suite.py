@@ -137,6 +137,18 @@ REACH_AND_STAY_SHORT_HORIZON = ("contrastive_rl_nce_l2_gamma_0_9", "contrastive_
 # envs, as the entry collects them (4 envs x 16).
 DATA_AXIS = ((4, 1), (4, 2), (4, 4), (4, 8), (8, 2), (8, 4), (8, 8))
 ROLLOUT_STEPS = 64
+# STABLE_CRL at each task's own width (its 4 x 1024 towers take ~60x the arithmetic of [64, 64] per update), and TD
+# InfoNCE as its code sets it (sb3_contrastive.crl.TD_INFONCE) at each task's own width, on the package defaults and
+# its code's gamma 0.99 (the reach entries' are JAXGCRL at 0.9).
+STABLE_AT_TASK_WIDTH = {
+    **STABLE_CRL,
+    "policy_kwargs": {k: v for k, v in STABLE_CRL["policy_kwargs"].items() if k != "net_arch"},
+}
+TD_INFONCE_AT_TASK_WIDTH = merge_settings(
+    PAPER_NCE,
+    {**TD_INFONCE, "policy_kwargs": {k: v for k, v in TD_INFONCE["policy_kwargs"].items() if k != "net_arch"}},
+    {"gamma": 0.99},
+)
 # The contrastive objectives besides the default's NCE (the model-based baseline's density is its own agent).
 OTHER_CONTRASTIVE_LOSSES = [loss for loss in CRITIC_LOSSES if loss not in ("nce", "model_based")]
 # Agent name -> (algorithm of benchmarks.hyperparams.ALGORITHMS, hyperparameter overrides); policy_kwargs
@@ -167,7 +179,6 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     "sac_her_8envs_utd_1_8_sawyer": ("sac_her", {**SAC_HER_8ENVS_UTD_1_8, "learning_starts": 8 * 150}),
     # The later contrastive-RL recipes (sb3_contrastive.crl.JAXGCRL and STABLE_CRL; TD InfoNCE's loss is above, its
     # recipe below).
-    # STABLE_CRL runs at each task's own width: its 4 x 1024 towers take ~60x the arithmetic of [64, 64] per update.
     "contrastive_rl_jaxgcrl": ("contrastive_rl", JAXGCRL),
     **{
         f"contrastive_rl_jaxgcrl_{name}": ("contrastive_rl", merge_settings(JAXGCRL, change))
@@ -191,20 +202,21 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     },
     # Goal-conditioned behaviour cloning, the paper's GCBC baseline, online (sb3_contrastive.crl.GCBC).
     "gcbc": ("contrastive_rl", GCBC),
-    "contrastive_rl_stable": (
-        "contrastive_rl",
-        {**STABLE_CRL, "policy_kwargs": {k: v for k, v in STABLE_CRL["policy_kwargs"].items() if k != "net_arch"}},
-    ),
-    # TD InfoNCE as its code sets it (sb3_contrastive.crl.TD_INFONCE) at each task's own width, on the package
-    # defaults and its code's gamma 0.99 (the reach entries' are JAXGCRL at 0.9).
-    "contrastive_rl_td_infonce_code": (
-        "contrastive_rl",
-        merge_settings(
-            PAPER_NCE,
-            {**TD_INFONCE, "policy_kwargs": {k: v for k, v in TD_INFONCE["policy_kwargs"].items() if k != "net_arch"}},
-            {"gamma": 0.99},
-        ),
-    ),
+    "contrastive_rl_stable": ("contrastive_rl", STABLE_AT_TASK_WIDTH),
+    "contrastive_rl_td_infonce_code": ("contrastive_rl", TD_INFONCE_AT_TASK_WIDTH),
+    # Both with the shipped entry's actor goals (every row twice, with its own future goal and a random one, as the
+    # paper code has it) instead of their own: both keep the dot-product energy, stay at the FetchPush floor where
+    # the entry learns, and change its actor goals.
+    **{
+        f"{name}_doubled_actor_batch": (
+            "contrastive_rl",
+            merge_settings(recipe, REFERENCE_DETAILS["doubled_actor_batch"]),
+        )
+        for name, recipe in (
+            ("contrastive_rl_stable", STABLE_AT_TASK_WIDTH),
+            ("contrastive_rl_td_infonce_code", TD_INFONCE_AT_TASK_WIDTH),
+        )
+    },
     # The data axis: the FetchPush entry's collection (64 env steps a rollout) over other numbers of envs and updates
     # per env step.
     **{
@@ -439,7 +451,7 @@ SUITES = {
             # goal and UTD, and the shipped entry at the paper code's one update per env step (learning per env step
             # is this rung's axis). The shipped entry's own runs at this protocol are fetch_push_60's (evaluated every
             # 10k). TD InfoNCE's recipe, level with STABLE_CRL over the reach rungs, joined later: its paper
-            # reports online gains on Fetch push among others.
+            # reports online gains on Fetch push among others. Then both with the entry's actor goals.
             "FetchPush-v4": Task(
                 150_000,
                 10_000,
@@ -448,6 +460,8 @@ SUITES = {
                     "contrastive_rl_jaxgcrl",
                     "contrastive_rl_stable",
                     "contrastive_rl_td_infonce_code",
+                    "contrastive_rl_stable_doubled_actor_batch",
+                    "contrastive_rl_td_infonce_code_doubled_actor_batch",
                     "contrastive_rl_nce_l2",
                     "contrastive_rl_4envs_utd_1_1",
                 ),
