@@ -206,7 +206,7 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     "contrastive_rl_td_infonce_code": ("contrastive_rl", TD_INFONCE_AT_TASK_WIDTH),
     # Both with the shipped entry's actor goals (every row twice, with its own future goal and a random one, as the
     # paper code has it) instead of their own: both keep the dot-product energy, stay at the FetchPush floor where
-    # the entry learns, and change its actor goals.
+    # the entry learns, and differ from it in the actor's goals (among other choices).
     **{
         f"{name}_doubled_actor_batch": (
             "contrastive_rl",
