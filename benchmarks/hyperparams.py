@@ -7,6 +7,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch as th
 import yaml
 from stable_baselines3 import SAC, TD3, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -56,8 +57,8 @@ def evaluate_strings(entry: dict[str, Any]) -> dict[str, Any]:
     entry = dict(entry)
     for key in EVALUATED & entry.keys():
         if isinstance(entry[key], str):
-            # rl-zoo's convention for these keys; torch's nn for activation functions.
-            entry[key] = eval(entry[key], {"HerReplayBuffer": HerReplayBuffer, "nn": nn})
+            # rl-zoo's convention for these keys, with the names its exp_manager has: torch as th (optimizers) and nn.
+            entry[key] = eval(entry[key], {"HerReplayBuffer": HerReplayBuffer, "nn": nn, "th": th})
     return entry
 
 

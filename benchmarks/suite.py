@@ -41,6 +41,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+import torch as th
 from torch import nn
 
 from sb3_contrastive.common.checkpoints import latest_checkpoint
@@ -149,6 +150,8 @@ TD_INFONCE_AT_TASK_WIDTH = merge_settings(
     {**TD_INFONCE, "policy_kwargs": {k: v for k, v in TD_INFONCE["policy_kwargs"].items() if k != "net_arch"}},
     {"gamma": 0.99},
 )
+# AdamW's decoupled weight decays tried against the critic's memorising its buffer on the FetchPush rung.
+WEIGHT_DECAYS = (0.1, 1.0)
 # The contrastive objectives besides the default's NCE (the model-based baseline's density is its own agent).
 OTHER_CONTRASTIVE_LOSSES = [loss for loss in CRITIC_LOSSES if loss not in ("nce", "model_based")]
 # Agent name -> (algorithm of benchmarks.hyperparams.ALGORITHMS, hyperparameter overrides); policy_kwargs
@@ -216,6 +219,17 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
             ("contrastive_rl_stable", STABLE_AT_TASK_WIDTH),
             ("contrastive_rl_td_infonce_code", TD_INFONCE_AT_TASK_WIDTH),
         )
+    },
+    # The critics that fail on push rank their training episodes' futures far above held-out ones' (benchmarks/
+    # RESULTS.md, "The FetchPush rung"): the shipped entry with decoupled weight decay on every weight of the actor
+    # and the critic (AdamW, through SB3's optimizer_class), as a regulariser. At the entry's learning rate of 3e-4,
+    # AdamW's default of 0.01 would shrink a weight by 3e-6 of itself per update: these are 10 and 100 times that.
+    **{
+        f"contrastive_rl_weight_decay_{str(decay).replace('.', '_')}": (
+            "contrastive_rl",
+            {"policy_kwargs": {"optimizer_class": th.optim.AdamW, "optimizer_kwargs": {"weight_decay": decay, "fused": True}}},
+        )
+        for decay in WEIGHT_DECAYS
     },
     # The data axis: the FetchPush entry's collection (64 env steps a rollout) over other numbers of envs and updates
     # per env step.
@@ -451,7 +465,8 @@ SUITES = {
             # goal and UTD, and the shipped entry at the paper code's one update per env step (learning per env step
             # is this rung's axis). The shipped entry's own runs at this protocol are fetch_push_60's (evaluated every
             # 10k). TD InfoNCE's recipe, level with STABLE_CRL over the reach rungs, joined later: its paper
-            # reports online gains on Fetch push among others. Then both with the entry's actor goals.
+            # reports online gains on Fetch push among others. Then both with the entry's actor goals, and the entry
+            # with weight decay against its critic's memorising.
             "FetchPush-v4": Task(
                 150_000,
                 10_000,
@@ -464,6 +479,7 @@ SUITES = {
                     "contrastive_rl_td_infonce_code_doubled_actor_batch",
                     "contrastive_rl_nce_l2",
                     "contrastive_rl_4envs_utd_1_1",
+                    *(f"contrastive_rl_weight_decay_{str(decay).replace('.', '_')}" for decay in WEIGHT_DECAYS),
                 ),
             ),
             # The sawyer rung, on the paper code's 7-d goal: the push rung's winner (the shipped entry), the reach
@@ -572,9 +588,14 @@ class Job:
 
 
 def _python_source(value: Any) -> str:
-    """:return: ``value`` as the source that ``train_eval --set`` reads back (torch activations as ``nn.<Name>``)"""
+    """
+    :return: ``value`` as the source that ``train_eval --set`` reads back (torch activations as ``nn.<Name>``,
+        optimizers as ``th.optim.<Name>``)
+    """
     if isinstance(value, type) and getattr(nn, value.__name__, None) is value:
         return f"nn.{value.__name__}"
+    if isinstance(value, type) and getattr(th.optim, value.__name__, None) is value:
+        return f"th.optim.{value.__name__}"
     if isinstance(value, dict):
         return "{" + ", ".join(f"{key!r}: {_python_source(item)}" for key, item in value.items()) + "}"
     return repr(value)
