@@ -16,7 +16,11 @@ neither training nor evaluation used. Writes ``DIR/diagnosis.json`` (or ``--out`
 - **Critic** (ContrastiveRL): the logits of batches drawn as training draws them (future goals at the model's
   ``gamma``, the other rows' goals as negatives) from the held-out episodes, and from the run's last checkpoint's
   replay buffer (the data it trained on) beside them: positive and negative logits, their gap, and the binary and
-  categorical accuracies (chance: ``1 / batch_size``).
+  categorical accuracies (chance: ``1 / batch_size``). A batch of the whole buffer draws its negatives from
+  thousands of episodes, one of the held-out episodes from ``--episodes``, where more of them share the positive's
+  episode and are harder to tell apart; so the buffer is also scored on as many of its own episodes, drawn at random
+  (``training_episodes``): that score and the held-out one differ by what the critic has memorised, not by the
+  pool.
 """
 
 import argparse
@@ -27,11 +31,13 @@ from typing import Any
 import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 from benchmarks.hyperparams import ALGORITHMS
 from benchmarks.train_eval import make_envs, make_parser, parse_overrides, recorded_argv, run_settings
+from sb3_contrastive.common.buffers import EpisodicGoalBuffer
 from sb3_contrastive.common.checkpoints import latest_checkpoint
 from sb3_contrastive.common.datasets import Episode, collect_episodes
 from sb3_contrastive.common.losses import logit_separation
@@ -124,6 +130,25 @@ def critic_metrics(model: ContrastiveRL, n_batches: int) -> dict[str, float]:
     return {**mean, "logit_gap": mean["logits_pos"] - mean["logits_neg"], "chance_categorical": 1 / model.batch_size}
 
 
+def buffer_episodes(policy: BasePolicy, buffer: EpisodicGoalBuffer, n_episodes: int, seed: int) -> list[Episode]:
+    """
+    :param policy: The policy whose action space the buffer's actions are scaled from
+    :param buffer: A replay buffer
+    :param n_episodes: Episodes to take (at most all its finished ones)
+    :param seed: Seed of the draw
+    :return: That many of the buffer's finished episodes, drawn at random, their actions in the env's units
+    """
+    rows, columns = np.nonzero((buffer.episode_length > 0) & (buffer.episode_start == np.arange(buffer.buffer_size)[:, None]))
+    picked = np.random.default_rng(seed).choice(len(rows), size=min(n_episodes, len(rows)), replace=False)
+    episodes = []
+    for start, column in zip(rows[picked], columns[picked], strict=True):
+        episode_rows = (start + np.arange(buffer.episode_length[start, column] + 1)) % buffer.buffer_size
+        observations = {key: buffer.get_observations(key, episode_rows, column) for key in buffer.observation_space.spaces}
+        actions = policy.unscale_action(buffer.actions[episode_rows[:-1], column])
+        episodes.append(Episode(observations, actions))
+    return episodes
+
+
 def diagnose(
     run: Path,
     model_path: Path | None = None,
@@ -193,9 +218,16 @@ def diagnose(
         checkpoint = latest_checkpoint(run / "checkpoints")
         if checkpoint is not None and (checkpoint / "replay_buffer.pkl").exists():
             # The training envs' buffer, scored as it is: load_replay_buffer would refuse its env count.
-            model.replay_buffer = load_from_pkl(checkpoint / "replay_buffer.pkl")
+            training_buffer = load_from_pkl(checkpoint / "replay_buffer.pkl")
+            model.replay_buffer = training_buffer
             diagnosis["critic"]["training_buffer"] = critic_metrics(model, n_batches)
             diagnosis["critic"]["training_buffer_checkpoint"] = str(checkpoint)
+            # As many of its episodes as were held out, in a buffer of the held-out one's size.
+            training_episodes = buffer_episodes(model.policy, training_buffer, n_episodes, seed)
+            model.buffer_size = sum(len(episode.actions) + 1 for episode in training_episodes)
+            model.replay_buffer = None
+            model.load_dataset(training_episodes)
+            diagnosis["critic"]["training_episodes"] = critic_metrics(model, n_batches)
     return diagnosis
 
 

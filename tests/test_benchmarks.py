@@ -7,8 +7,9 @@ import gymnasium_robotics
 import numpy as np
 import pytest
 import torch as th
+from stable_baselines3.common.vec_env import DummyVecEnv
 
-from benchmarks.diagnose import SUCCESS_KEY, diagnose, object_metrics
+from benchmarks.diagnose import SUCCESS_KEY, buffer_episodes, diagnose, object_metrics
 from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, evaluate_strings, load_hyperparams, make_action_noise
 from benchmarks.suite import (
     AGENTS,
@@ -28,8 +29,9 @@ from benchmarks.suite import (
 from benchmarks.train_eval import make_envs, parse_overrides, train_eval
 from benchmarks.zero_action import suite_floors, zero_action_success
 from sb3_contrastive import ContrastiveRL
-from sb3_contrastive.common.datasets import Episode
+from sb3_contrastive.common.datasets import Episode, collect_episodes
 from sb3_contrastive.common.evaluation import evaluate_success
+from tests.conftest import make_point_env
 
 gym.register_envs(gymnasium_robotics)
 TINY = Suite(
@@ -375,6 +377,25 @@ def test_object_metrics_follow_the_block_to_the_goal_past_it_and_off_the_table()
         object_metrics(without_infos, slice(0, 3), slice(3, 6))
 
 
+def test_buffer_episodes_give_back_the_stored_episodes_in_the_envs_units():
+    episodes = collect_episodes(make_point_env(), 5, seed=0)  # 21 states each
+    # Two columns of 50 rows, the episodes dealt to them in turn: the fifth wraps round its column and drops the first.
+    model = ContrastiveRL("MultiInputPolicy", DummyVecEnv([make_point_env] * 2), buffer_size=100, seed=0)
+    model.load_dataset(episodes[:4])
+    assert model.replay_buffer is not None
+    model.replay_buffer.add_episode(episodes[4].observations, model.policy.scale_action(episodes[4].actions), env_idx=0)
+    drawn = buffer_episodes(model.policy, model.replay_buffer, 10, seed=0)
+    found = []
+    for episode in drawn:
+        observation = episode.observations["observation"]
+        found += [i for i, e in enumerate(episodes) if np.allclose(e.observations["observation"], observation)]
+        for key, values in episodes[found[-1]].observations.items():
+            np.testing.assert_allclose(episode.observations[key], values, rtol=1e-6)
+        np.testing.assert_allclose(episode.actions, episodes[found[-1]].actions, atol=1e-6)
+    assert sorted(found) == [1, 2, 3, 4], "every finished episode once, whole and in order, the overwritten one not"
+    assert len(buffer_episodes(model.policy, model.replay_buffer, 2, seed=0)) == 2
+
+
 @pytest.mark.slow
 def test_diagnose_scores_a_run_on_held_out_episodes_and_its_training_buffer(tmp_path):
     run = tmp_path / "run"
@@ -390,7 +411,7 @@ def test_diagnose_scores_a_run_on_held_out_episodes_and_its_training_buffer(tmp_
     assert all(0.0 <= obj[flag] <= 1.0 for flag in ("moved", "came_closer", "left_table", "gripper_reached"))
     critic = diagnosis["critic"]
     assert critic["batch_size"] == 32 and critic["held_out"]["chance_categorical"] == 1 / 32
-    for scores in (critic["held_out"], critic["training_buffer"]):
+    for scores in (critic["held_out"], critic["training_buffer"], critic["training_episodes"]):
         assert np.isclose(scores["logit_gap"], scores["logits_pos"] - scores["logits_neg"])
         assert 0.0 <= scores["binary_accuracy"] <= 1.0 and 0.0 <= scores["categorical_accuracy"] <= 1.0
     assert critic["training_buffer_checkpoint"].endswith(f"step_{summary['steps']}"), "the finished run's buffer"
