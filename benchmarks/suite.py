@@ -118,10 +118,11 @@ NCE_L2 = merge_settings(PAPER_NCE, {"policy_kwargs": {"energy": "l2"}})
 TD_INFONCE_L2 = merge_settings(PAPER_NCE, {"loss": "td_infonce", "policy_kwargs": {"energy": "l2"}})
 # Reach and stay, the candidate causes beyond the critic's energy, each one change to a recipe: goals that
 # command the target at rest (the env's declared velocities joined to the goal, zero in the commanded goal), and a
-# shorter horizon (gamma 0.9: ~10 steps of a 50-step episode instead of nearly all of it).
+# shorter horizon (gamma 0.9: ~10 steps of a 50-step episode instead of nearly all of it; 0.8 and 0.7, ~5 and ~3
+# steps, where 0.9 helped both -L2 recipes on ArmReach).
 REACH_AND_STAY_CHANGES: dict[str, dict[str, Any]] = {
     "at_rest": {"env_wrapper": "sb3_contrastive.envs.state_goals.AtRestGoal"},
-    "gamma_0_9": {"gamma": 0.9},
+    **{f"gamma_{str(gamma).replace('.', '_')}": {"gamma": gamma} for gamma in (0.9, 0.8, 0.7)},
 }
 REACH_AND_STAY_RECIPES = {
     "contrastive_rl": {},
