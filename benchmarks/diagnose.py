@@ -16,7 +16,8 @@ neither training nor evaluation used. Writes ``DIR/diagnosis.json`` (or ``--out`
 - **Critic** (ContrastiveRL): the logits of batches drawn as training draws them (future goals at the model's
   ``gamma``, the other rows' goals as negatives) from the held-out episodes, and from the run's last checkpoint's
   replay buffer (the data it trained on) beside them: positive and negative logits, their gap, and the binary and
-  categorical accuracies (chance: ``1 / batch_size``). A batch of the whole buffer draws its negatives from
+  categorical accuracies (chance: ``1 / batch_size``; ``episode_chance_categorical``: the accuracy of a critic that
+  only tells episodes apart and ranks the futures of one at random). A batch of the whole buffer draws its negatives from
   thousands of episodes, one of the held-out episodes from ``--episodes``, where more of them share the positive's
   episode and are harder to tell apart; so the buffer is also scored on as many of its own episodes, drawn at random
   (``training_episodes``): that score and the held-out one differ by what the critic has memorised, not by the
@@ -127,7 +128,22 @@ def critic_metrics(model: ContrastiveRL, n_batches: int) -> dict[str, float]:
             logits = model.critic(critic_input, data.actions, {model.policy.goal_key: data.goals})[:1]
             scores.append(logit_separation(logits))
     mean = {key: float(np.mean([score[key] for score in scores])) for key in scores[0]}
-    return {**mean, "logit_gap": mean["logits_pos"] - mean["logits_neg"], "chance_categorical": 1 / model.batch_size}
+    # A critic that only told episodes apart would rank its own future goal first among the rows of its episode in the
+    # batch, at random: its accuracy is the expected number of distinct episodes in a batch, over the batch size.
+    rows, columns = episode_starts(model.replay_buffer)
+    shares = model.replay_buffer.episode_length[rows, columns] / model.replay_buffer.n_transitions
+    episode_chance = float(np.sum(1 - (1 - shares) ** model.batch_size) / model.batch_size)
+    return {
+        **mean,
+        "logit_gap": mean["logits_pos"] - mean["logits_neg"],
+        "chance_categorical": 1 / model.batch_size,
+        "episode_chance_categorical": episode_chance,
+    }
+
+
+def episode_starts(buffer: EpisodicGoalBuffer) -> tuple[np.ndarray, np.ndarray]:
+    """:return: The rows and the env columns of the first states of the buffer's finished episodes"""
+    return np.nonzero((buffer.episode_length > 0) & (buffer.episode_start == np.arange(buffer.buffer_size)[:, None]))
 
 
 def buffer_episodes(policy: BasePolicy, buffer: EpisodicGoalBuffer, n_episodes: int, seed: int) -> list[Episode]:
@@ -138,7 +154,7 @@ def buffer_episodes(policy: BasePolicy, buffer: EpisodicGoalBuffer, n_episodes: 
     :param seed: Seed of the draw
     :return: That many of the buffer's finished episodes, drawn at random, their actions in the env's units
     """
-    rows, columns = np.nonzero((buffer.episode_length > 0) & (buffer.episode_start == np.arange(buffer.buffer_size)[:, None]))
+    rows, columns = episode_starts(buffer)
     picked = np.random.default_rng(seed).choice(len(rows), size=min(n_episodes, len(rows)), replace=False)
     episodes = []
     for start, column in zip(rows[picked], columns[picked], strict=True):

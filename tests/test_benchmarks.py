@@ -411,6 +411,8 @@ def test_diagnose_scores_a_run_on_held_out_episodes_and_its_training_buffer(tmp_
     assert all(0.0 <= obj[flag] <= 1.0 for flag in ("moved", "came_closer", "left_table", "gripper_reached"))
     critic = diagnosis["critic"]
     assert critic["batch_size"] == 32 and critic["held_out"]["chance_categorical"] == 1 / 32
+    # Three held-out episodes of 50 steps: a batch of 32 holds each with probability 1 - (2/3)^32.
+    assert np.isclose(critic["held_out"]["episode_chance_categorical"], 3 * (1 - (2 / 3) ** 32) / 32)
     for scores in (critic["held_out"], critic["training_buffer"], critic["training_episodes"]):
         assert np.isclose(scores["logit_gap"], scores["logits_pos"] - scores["logits_neg"])
         assert 0.0 <= scores["binary_accuracy"] <= 1.0 and 0.0 <= scores["categorical_accuracy"] <= 1.0
