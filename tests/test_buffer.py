@@ -145,6 +145,27 @@ def test_start_states_are_uniform_over_transitions():
     assert stats.chisquare(counts).pvalue > 1e-3
 
 
+def test_grouped_batches_hold_whole_groups_of_uniform_transitions():
+    buffer = EpisodicGoalBuffer(3_000, SPACE, ACTIONS, device="cpu", n_envs=2, gamma=0.9)
+    # Episodes of 5 and 20 transitions in turn, over two envs; the ring wraps.
+    fill(buffer, [[5, 20], [20, 5]], 2_000)
+    np.random.seed(3)
+    batches = [buffer.sample(64, transitions_per_episode=8) for _ in range(300)]
+    for batch in batches[:20]:
+        start = batch.observations["observation"].numpy()
+        _, counts = np.unique(start[:, :2], axis=0, return_counts=True)
+        assert (counts % 8 == 0).all(), "every episode drawn brings 8 of its transitions"
+        assert len(counts) < 64 / 4 and (np.diff(start[:, 1]) != 0).mean() > 0.5, "few episodes, rows shuffled"
+        np.testing.assert_array_equal(batch.goals.numpy()[:, :2], start[:, :2])
+    # Each row is still a uniform draw of the buffer's transitions: 4/5 of them lie in the 20-transition episodes
+    # (env 0's odd episodes, env 1's even ones), and within those every time step is as likely.
+    start = np.concatenate([batch.observations["observation"].numpy() for batch in batches]).astype(int)
+    long = (start[:, 0] + start[:, 1]) % 2 == 1
+    assert abs(long.mean() - 0.8) < 0.02
+    assert stats.chisquare(np.bincount(start[long, 2], minlength=20)).pvalue > 1e-3
+    assert len(buffer.sample(50, transitions_per_episode=8).actions) == 50, "a last group cut to the batch size"
+
+
 def test_goals_never_cross_episodes_or_envs():
     buffer = EpisodicGoalBuffer(6_000, SPACE, ACTIONS, device="cpu", n_envs=3, gamma=0.99)
     # Interleaved episodes of different lengths per env; the ring wraps several times.

@@ -94,6 +94,8 @@ def test_nan_observation_is_a_clear_error():
         (dict(relabel_epsilon=-1.0), ValueError, r"relabel_epsilon must be None \(no filter\) or >= 0, got -1.0"),
         (dict(ent_coef="auto_0"), ValueError, "The initial value of ent_coef must be positive, got 'auto_0'"),
         (dict(replay_buffer_class=DictReplayBuffer), TypeError, "replay_buffer_class must subclass EpisodicGoalBuffer"),
+        (dict(transitions_per_episode=0), ValueError, r"transitions_per_episode must be an int from 1 .* got 0"),
+        (dict(transitions_per_episode=FAST["batch_size"] + 1), ValueError, r"to batch_size \(\d+\)"),
     ],
 )
 def test_wrong_settings(kwargs, error, message):

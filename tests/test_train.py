@@ -76,6 +76,23 @@ def test_train_samples_through_the_models_vec_normalize_and_stores_raw_terminal_
         np.testing.assert_allclose(stored, np.stack([final[key] for final in finals]), rtol=1e-5, atol=1e-5)
 
 
+def test_grouped_batches_reach_the_buffer_and_survive_save_load(tmp_path):
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **FAST, transitions_per_episode=4, seed=0)
+    model._setup_learn(0)
+    asked = []
+    sample = model.replay_buffer.sample
+
+    def spy(batch_size, env=None, **kwargs):
+        asked.append(kwargs["transitions_per_episode"])
+        return sample(batch_size, env=env, **kwargs)
+
+    model.replay_buffer.sample = spy
+    model.learn(400)
+    assert asked and set(asked) == {4}, "every update's batch is drawn in groups of 4 transitions of an episode"
+    model.save(tmp_path / "model.zip")
+    assert ContrastiveRL.load(tmp_path / "model.zip").transitions_per_episode == 4
+
+
 def parameters(module: th.nn.Module) -> list[th.Tensor]:
     return [parameter.detach().clone() for parameter in module.parameters()]
 

@@ -422,6 +422,21 @@ class EpisodicGoalBuffer(BaseBuffer):
             missing -= len(keep)
         return np.concatenate(rows_out), np.concatenate(envs_out)
 
+    def _sample_grouped_transitions(self, batch_size: int, per_episode: int) -> tuple[np.ndarray, np.ndarray]:
+        """
+        ``batch_size // per_episode`` episodes (rounded up), each drawn with probability proportional to its
+        transitions, and ``per_episode`` transitions of each, uniform over the episode and in shuffled order: each
+        transition is a uniform draw of the buffer, as from ``_sample_transitions``, but groups share an episode.
+        """
+        n_groups = -(-batch_size // per_episode)
+        rows, env_indices = self._sample_transitions(n_groups)
+        starts = self.episode_start[rows, env_indices]
+        lengths = self.episode_length[rows, env_indices]
+        positions = (np.random.random((n_groups, per_episode)) * lengths[:, None]).astype(np.int64)
+        order = np.random.permutation(n_groups * per_episode)[:batch_size]
+        grouped_rows = ((starts[:, None] + positions) % self.buffer_size).ravel()
+        return grouped_rows[order], np.repeat(env_indices, per_episode)[order]
+
     def sample_future_offsets(self, rows: np.ndarray, env_indices: np.ndarray, next_state_fraction: float = 0.0) -> np.ndarray:
         """
         :param rows: Rows of valid transitions
@@ -444,6 +459,7 @@ class EpisodicGoalBuffer(BaseBuffer):
         env: VecNormalize | None = None,
         next_state_fraction: float = 0.0,
         next_observations: bool = False,
+        transitions_per_episode: int = 1,
     ) -> GoalReplayBufferSamples:
         """
         :param batch_size: Number of ``(s_t, a_t, g)`` triples
@@ -452,9 +468,15 @@ class EpisodicGoalBuffer(BaseBuffer):
             geometric future (1.0 for C-learning, ``(1 - gamma) / (2 - gamma)`` for NCE + C-learning)
         :param next_observations: Whether to also return ``s_{t+1}`` (the row after ``s_t``: no copy is stored)
             and its achieved goal
+        :param transitions_per_episode: 1: independent transitions (so nearly always of different episodes); k > 1:
+            the batch holds ``batch_size / k`` episodes and ``k`` transitions of each, in shuffled order. Each
+            transition is uniform over the buffer either way
         :return: The batch, as tensors on the buffer's device
         """
-        rows, env_indices = self._sample_transitions(batch_size)
+        if transitions_per_episode > 1:
+            rows, env_indices = self._sample_grouped_transitions(batch_size, transitions_per_episode)
+        else:
+            rows, env_indices = self._sample_transitions(batch_size)
         goal_rows = (rows + self.sample_future_offsets(rows, env_indices, next_state_fraction)) % self.buffer_size
         next_rows = (rows + 1) % self.buffer_size
         return GoalReplayBufferSamples(

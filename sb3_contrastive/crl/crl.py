@@ -129,6 +129,12 @@ class ContrastiveRL(OffPolicyAlgorithm):
     :param buffer_size: Size of the replay buffer, in stored states
     :param learning_starts: How many random-action steps to collect before learning starts
     :param batch_size: Minibatch size B of each gradient update (each batch gives B^2 critic pairs)
+    :param transitions_per_episode: Transitions of one episode in each batch. 1 (the paper code's batches, one
+        transition per episode): independent draws, so a row's negatives are other episodes' goals, which a critic
+        can tell apart by what stays fixed in an episode. k > 1: B / k episodes and k transitions of each, so that
+        k - 1 of each row's negatives are later states of its own episode and the critic must also rank those.
+        Each row is still a uniform draw of the buffer; the critic's optimum then divides ``p(g | s, a)`` by a
+        mixture of the goals' marginal and its episode's own goals, in proportion ``(k - 1) / (B - 1)``.
     :param gamma: The discount factor of the future-goal distribution
     :param train_freq: Collect this many steps per env between two training phases
         (or a tuple of frequency and unit, like ``(16, "step")``)
@@ -201,6 +207,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
         buffer_size: int = 1_000_000,
         learning_starts: int = 10_000,
         batch_size: int = 256,
+        transitions_per_episode: int = 1,
         gamma: float = 0.99,
         train_freq: int | tuple[int, str] = 16,
         gradient_steps: int = 16,
@@ -256,6 +263,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
             support_multi_env=True,
         )
         self.actor_learning_rate = actor_learning_rate
+        self.transitions_per_episode = transitions_per_episode
         self.loss = loss
         self.logsumexp_coef = logsumexp_coef
         self.tau = tau
@@ -286,6 +294,11 @@ class ContrastiveRL(OffPolicyAlgorithm):
         for name in ("random_goal_fraction", "bc_coef", "tau"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)}.")
+        if not (isinstance(self.transitions_per_episode, int) and 1 <= self.transitions_per_episode <= self.batch_size):
+            raise ValueError(
+                f"transitions_per_episode must be an int from 1 (independent transitions) to batch_size "
+                f"({self.batch_size}), got {self.transitions_per_episode!r}."
+            )
         if not (isinstance(self.image_shift, int) and self.image_shift >= 0):
             raise ValueError(f"image_shift is a number of pixels: an int >= 0 (0: no augmentation), got {self.image_shift!r}.")
         if self.precision not in PRECISIONS:
@@ -437,6 +450,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
                 env=self._vec_normalize_env,
                 next_state_fraction=next_state_fraction,
                 next_observations=self.loss in TD_LOSSES,
+                transitions_per_episode=self.transitions_per_episode,
             )
             if self.relabel_epsilon is not None:
                 data = self._filter_relabelled(data)
