@@ -232,6 +232,10 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
         )
         for decay in WEIGHT_DECAYS
     },
+    # The entry with batches of 16 transitions per episode (sb3_contrastive's transitions_per_episode), so that 15 of a
+    # row's 255 negatives are its own episode's goals: the failing critics rank a row's future goal first little more
+    # often than one that only tells episodes apart would (benchmarks.diagnose's episode chance).
+    "contrastive_rl_16_per_episode": ("contrastive_rl", {"transitions_per_episode": 16}),
     # The data axis: the FetchPush entry's collection (64 env steps a rollout) over other numbers of envs and updates
     # per env step.
     **{
@@ -467,7 +471,7 @@ SUITES = {
             # is this rung's axis). The shipped entry's own runs at this protocol are fetch_push_60's (evaluated every
             # 10k). TD InfoNCE's recipe, level with STABLE_CRL over the reach rungs, joined later: its paper
             # reports online gains on Fetch push among others. Then both with the entry's actor goals, and the entry
-            # with weight decay against its critic's memorising.
+            # with weight decay against its critic's memorising, and with batches that hold 16 transitions per episode.
             "FetchPush-v4": Task(
                 150_000,
                 10_000,
@@ -481,6 +485,7 @@ SUITES = {
                     "contrastive_rl_nce_l2",
                     "contrastive_rl_4envs_utd_1_1",
                     *(f"contrastive_rl_weight_decay_{str(decay).replace('.', '_')}" for decay in WEIGHT_DECAYS),
+                    "contrastive_rl_16_per_episode",
                 ),
             ),
             # The sawyer rung, on the paper code's 7-d goal: the push rung's winner (the shipped entry), the reach
