@@ -221,9 +221,10 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
             ("contrastive_rl_td_infonce_code", TD_INFONCE_AT_TASK_WIDTH),
         )
     },
-    # The critics that fail on push rank their training episodes' futures far above held-out ones' (benchmarks/
-    # RESULTS.md, "The FetchPush rung"): the shipped entry with decoupled weight decay on every weight of the actor
-    # and the critic (AdamW, through SB3's optimizer_class), as a regulariser. At the entry's learning rate of 3e-4,
+    # The critics that fail on push rank their training buffer's futures far above held-out ones', read at first as
+    # memorising (benchmarks/RESULTS.md, "The FetchPush rung"; later read as the pools of negatives): the shipped
+    # entry with decoupled weight decay on every weight of the actor and the critic (AdamW, through SB3's
+    # optimizer_class), as a regulariser. At the entry's learning rate of 3e-4,
     # AdamW's default of 0.01 would shrink a weight by 3e-6 of itself per update: these are 10 and 100 times that.
     **{
         f"contrastive_rl_weight_decay_{str(decay).replace('.', '_')}": (
@@ -471,7 +472,7 @@ SUITES = {
             # is this rung's axis). The shipped entry's own runs at this protocol are fetch_push_60's (evaluated every
             # 10k). TD InfoNCE's recipe, level with STABLE_CRL over the reach rungs, joined later: its paper
             # reports online gains on Fetch push among others. Then both with the entry's actor goals, and the entry
-            # with weight decay against its critic's memorising, and with batches that hold 16 transitions per episode.
+            # with weight decay, and with batches that hold 16 transitions per episode.
             "FetchPush-v4": Task(
                 150_000,
                 10_000,
