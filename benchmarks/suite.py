@@ -132,7 +132,12 @@ REACH_AND_STAY_RECIPES = {
 }
 # JAXGCRL's choices undone one at a time, and the -L2 energy alone (PointReach's fix).
 REACH_AND_STAY_ABLATIONS = (*(f"contrastive_rl_jaxgcrl_{name}" for name in JAXGCRL_ABLATIONS), "contrastive_rl_nce_l2")
-REACH_AND_STAY_SHORT_HORIZON = ("contrastive_rl_nce_l2_gamma_0_9", "contrastive_rl_jaxgcrl_gamma_0_9")
+# The -L2 NCE's best horizon on ArmReach (0.8) too, checked on the other reach tasks.
+REACH_AND_STAY_SHORT_HORIZON = (
+    "contrastive_rl_nce_l2_gamma_0_9",
+    "contrastive_rl_jaxgcrl_gamma_0_9",
+    "contrastive_rl_nce_l2_gamma_0_8",
+)
 # The data axis of the ladder: (envs, k) of an update-to-data ratio of 1/k: the FetchPush entry's (4, 2) (its
 # fetch_push_60 runs had another machine; wall-clock points compare on one), the paper code's ratio (4 actors,
 # samples_per_insert 256 at batch 256: one update per env step) and fewer updates; env steps of one rollout over all
