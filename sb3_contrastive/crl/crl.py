@@ -132,7 +132,7 @@ class ContrastiveRL(OffPolicyAlgorithm):
     :param transitions_per_episode: Transitions of one episode in each batch. 1 (the paper code's batches, one
         transition per episode): independent draws, so a row's negatives are other episodes' goals, which a critic
         can tell apart by what stays fixed in an episode. k > 1: B / k episodes and k transitions of each, so that
-        k - 1 of each row's negatives are later states of its own episode and the critic must also rank those.
+        k - 1 of each row's negatives are goals from its own episode and the critic must also rank those.
         Each row is still a uniform draw of the buffer; the critic's optimum then divides ``p(g | s, a)`` by a
         mixture of the goals' marginal and its episode's own goals, in proportion ``(k - 1) / (B - 1)``.
     :param gamma: The discount factor of the future-goal distribution
