@@ -2,7 +2,7 @@
 Diagnose a trained goal-reaching agent on held-out episodes: where the object goes, whether the gripper reaches
 it, and, for ContrastiveRL, how well the critic tells each state's future goals from other goals.
 
-    python -m benchmarks.diagnose --run DIR [--model ZIP] [--episodes 50] [--seed 10000] [--out FILE]
+    python -m benchmarks.diagnose --run DIR [--model ZIP] [--episodes 50] [--seed 10000] [--group 16] [--out FILE]
 
 ``DIR`` is a ``train_eval`` run folder: its ``run.json`` gives the env, the agent and the overrides, and its
 ``vecnormalize.pkl`` is used where there is one. The episodes are deterministic, from resets (``--seed``) that
@@ -21,7 +21,9 @@ neither training nor evaluation used. Writes ``DIR/diagnosis.json`` (or ``--out`
   thousands of episodes, one of the held-out episodes from ``--episodes``, where more of them share the positive's
   episode and are harder to tell apart; so the buffer is also scored on as many of its own episodes, drawn at random
   (``training_episodes``): that score and the held-out one differ by what the critic has memorised, not by the
-  pool.
+  pool. Both are scored again on grouped batches (``grouped``: ``--group`` transitions of each episode, as
+  ``transitions_per_episode`` trains), where ``--group - 1`` of a row's negatives share its episode: its accuracy
+  over ``episode_chance_categorical`` is how well the critic ranks one episode's futures.
 """
 
 import argparse
@@ -111,28 +113,34 @@ def object_metrics(
     }
 
 
-def critic_metrics(model: ContrastiveRL, n_batches: int) -> dict[str, float]:
+def critic_metrics(model: ContrastiveRL, n_batches: int, transitions_per_episode: int = 1) -> dict[str, float]:
     """
     :param model: A ContrastiveRL model whose replay buffer holds the episodes to score
     :param n_batches: Batches of ``model.batch_size`` to average over
+    :param transitions_per_episode: Transitions of each drawn episode per batch (the buffer's ``sample`` option)
     :return: ``logit_separation`` of the first critic's logits, averaged over batches drawn as training draws
-        them, with ``logit_gap`` (mean positive minus mean negative logit) and ``chance_categorical``
+        them, with ``logit_gap`` (mean positive minus mean negative logit), ``chance_categorical`` and
+        ``episode_chance_categorical``
     """
     assert model.replay_buffer is not None
     model.policy.set_training_mode(False)
     scores = []
     with th.no_grad():
         for _ in range(n_batches):
-            data = model.replay_buffer.sample(model.batch_size, env=model._vec_normalize_env)  # type: ignore[call-arg]
+            data = model.replay_buffer.sample(  # type: ignore[call-arg]
+                model.batch_size, env=model._vec_normalize_env, transitions_per_episode=transitions_per_episode
+            )
             critic_input = model.policy.critic_input(model.policy.state(data.observations), data.goals.roll(1, dims=0))
             logits = model.critic(critic_input, data.actions, {model.policy.goal_key: data.goals})[:1]
             scores.append(logit_separation(logits))
     mean = {key: float(np.mean([score[key] for score in scores])) for key in scores[0]}
     # A critic that only told episodes apart would rank its own future goal first among the rows of its episode in the
-    # batch, at random: its accuracy is the expected number of distinct episodes in a batch, over the batch size.
+    # batch, at random: its accuracy is the expected number of distinct episodes in a batch, over the batch size. A
+    # batch draws its episodes in proportion to their transitions, once per row or once per group of rows.
     rows, columns = episode_starts(model.replay_buffer)
     shares = model.replay_buffer.episode_length[rows, columns] / model.replay_buffer.n_transitions
-    episode_chance = float(np.sum(1 - (1 - shares) ** model.batch_size) / model.batch_size)
+    draws = -(-model.batch_size // transitions_per_episode)
+    episode_chance = float(np.sum(1 - (1 - shares) ** draws) / model.batch_size)
     return {
         **mean,
         "logit_gap": mean["logits_pos"] - mean["logits_neg"],
@@ -173,6 +181,7 @@ def diagnose(
     layout: tuple[slice, slice] | None = None,
     reach_radius: float = 0.05,
     n_batches: int = 20,
+    group: int = 16,
 ) -> dict[str, Any]:
     """
     :param run: A ``train_eval`` run folder
@@ -183,6 +192,7 @@ def diagnose(
         None there: no object metrics)
     :param reach_radius: Gripper-to-object distance (m) that counts as reaching the object
     :param n_batches: Batches per critic score
+    :param group: Transitions of each episode in the grouped batches' scores
     :return: The diagnosis (also what ``main`` writes)
     """
     args = make_parser().parse_args(recorded_argv(run))
@@ -231,6 +241,8 @@ def diagnose(
         model.buffer_size = sum(len(episode.actions) + 1 for episode in episodes)
         model.load_dataset(episodes)
         diagnosis["critic"] = {"held_out": critic_metrics(model, n_batches), "batch_size": model.batch_size}
+        grouped = {"transitions_per_episode": group, "held_out": critic_metrics(model, n_batches, group)}
+        diagnosis["critic"]["grouped"] = grouped
         checkpoint = latest_checkpoint(run / "checkpoints")
         if checkpoint is not None and (checkpoint / "replay_buffer.pkl").exists():
             # The training envs' buffer, scored as it is: load_replay_buffer would refuse its env count.
@@ -244,6 +256,7 @@ def diagnose(
             model.replay_buffer = None
             model.load_dataset(training_episodes)
             diagnosis["critic"]["training_episodes"] = critic_metrics(model, n_batches)
+            grouped["training_episodes"] = critic_metrics(model, n_batches, group)
     return diagnosis
 
 
@@ -264,12 +277,15 @@ def main() -> None:
     parser.add_argument("--object", type=parse_slice, default=None, help="slot of the object's xyz, e.g. 3:6")
     parser.add_argument("--reach-radius", type=float, default=0.05)
     parser.add_argument("--batches", type=int, default=20, help="batches per critic score")
+    parser.add_argument("--group", type=int, default=16, help="transitions per episode in the grouped batches")
     parser.add_argument("--out", type=Path, default=None, help="default: RUN/diagnosis.json")
     args = parser.parse_args()
     if (args.gripper is None) != (args.object is None):
         parser.error("give both --gripper and --object, or neither")
+    if args.group < 1:
+        parser.error(f"--group {args.group} is not a number of transitions per episode: give 1 or more, e.g. 16")
     layout = None if args.gripper is None else (args.gripper, args.object)
-    diagnosis = diagnose(args.run, args.model, args.episodes, args.seed, layout, args.reach_radius, args.batches)
+    diagnosis = diagnose(args.run, args.model, args.episodes, args.seed, layout, args.reach_radius, args.batches, args.group)
     out = args.out or args.run / "diagnosis.json"
     out.write_text(json.dumps(diagnosis, indent=2))
     print(json.dumps(diagnosis, indent=2))

@@ -7,9 +7,10 @@ import gymnasium_robotics
 import numpy as np
 import pytest
 import torch as th
+from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from benchmarks.diagnose import SUCCESS_KEY, buffer_episodes, diagnose, object_metrics
+from benchmarks.diagnose import SUCCESS_KEY, buffer_episodes, critic_metrics, diagnose, object_metrics
 from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, evaluate_strings, load_hyperparams, make_action_noise
 from benchmarks.suite import (
     AGENTS,
@@ -31,6 +32,7 @@ from benchmarks.zero_action import suite_floors, zero_action_success
 from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.common.datasets import Episode, collect_episodes
 from sb3_contrastive.common.evaluation import evaluate_success
+from sb3_contrastive.envs import PointReachEnv
 from tests.conftest import make_point_env
 
 gym.register_envs(gymnasium_robotics)
@@ -396,6 +398,20 @@ def test_buffer_episodes_give_back_the_stored_episodes_in_the_envs_units():
     assert len(buffer_episodes(model.policy, model.replay_buffer, 2, seed=0)) == 2
 
 
+@pytest.mark.parametrize("per_episode", [1, 4, 16])
+def test_episode_chance_is_the_share_of_distinct_episodes_in_a_batch(per_episode):
+    # Episodes of unequal lengths, each told apart by its commanded goal; a batch of 32 of them, independent or grouped.
+    envs = [TimeLimit(PointReachEnv(), max_episode_steps=5 + 5 * seed) for seed in range(6)]
+    episodes = [episode for seed, env in enumerate(envs) for episode in collect_episodes(env, 1, seed=seed)]
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), batch_size=32, buffer_size=200, seed=0)
+    model.load_dataset(episodes)
+    chance = critic_metrics(model, 1, per_episode)["episode_chance_categorical"]
+    assert model.replay_buffer is not None
+    batches = [model.replay_buffer.sample(32, transitions_per_episode=per_episode) for _ in range(2000)]
+    distinct = [len(np.unique(batch.observations["desired_goal"], axis=0)) for batch in batches]
+    assert abs(np.mean(distinct) / 32 - chance) < 4 * np.std(distinct) / np.sqrt(len(distinct)) / 32 + 1e-9
+
+
 @pytest.mark.slow
 def test_diagnose_scores_a_run_on_held_out_episodes_and_its_training_buffer(tmp_path):
     run = tmp_path / "run"
@@ -404,7 +420,7 @@ def test_diagnose_scores_a_run_on_held_out_episodes_and_its_training_buffer(tmp_
     (run / "run.json").write_text(json.dumps({"argv": argv}))
     overrides = parse_overrides(argv[3:6])
     summary = train_eval("FetchPush-v4", 0, run, 400, overrides, eval_freq=400, eval_episodes=1, checkpoint_freq=200)
-    diagnosis = diagnose(run, n_episodes=3, n_batches=2)
+    diagnosis = diagnose(run, n_episodes=3, n_batches=2, group=8)
     assert diagnosis["steps"] == summary["steps"] and diagnosis["episodes"] == 3 and diagnosis["env"] == "FetchPush-v4"
     obj = diagnosis["object"]
     assert 0.0 <= obj["closest_distance"] <= obj["start_distance"] and obj["final_distance"] >= obj["closest_distance"]
@@ -413,7 +429,12 @@ def test_diagnose_scores_a_run_on_held_out_episodes_and_its_training_buffer(tmp_
     assert critic["batch_size"] == 32 and critic["held_out"]["chance_categorical"] == 1 / 32
     # Three held-out episodes of 50 steps: a batch of 32 holds each with probability 1 - (2/3)^32.
     assert np.isclose(critic["held_out"]["episode_chance_categorical"], 3 * (1 - (2 / 3) ** 32) / 32)
-    for scores in (critic["held_out"], critic["training_buffer"], critic["training_episodes"]):
+    # Grouped by 8, a batch of 32 draws 4 episodes.
+    grouped = critic["grouped"]
+    assert grouped["transitions_per_episode"] == 8
+    assert np.isclose(grouped["held_out"]["episode_chance_categorical"], 3 * (1 - (2 / 3) ** 4) / 32)
+    pools = ("held_out", "training_buffer", "training_episodes")
+    for scores in (*(critic[pool] for pool in pools), grouped["held_out"], grouped["training_episodes"]):
         assert np.isclose(scores["logit_gap"], scores["logits_pos"] - scores["logits_neg"])
         assert 0.0 <= scores["binary_accuracy"] <= 1.0 and 0.0 <= scores["categorical_accuracy"] <= 1.0
     assert critic["training_buffer_checkpoint"].endswith(f"step_{summary['steps']}"), "the finished run's buffer"
