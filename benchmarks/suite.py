@@ -26,6 +26,7 @@ where ``benchmarks.zero_action`` has written a seed's floor, the success over it
 """
 
 import argparse
+import itertools
 import json
 import os
 import subprocess
@@ -731,6 +732,28 @@ def _over_floor(summaries: list[dict[str, Any]], floors: dict[int, list[float]],
     return f"{first:+.2f} / {last:+.2f}{seeds}"
 
 
+def _over_floor_by_minutes(summaries: list[dict[str, Any]], floors: dict[int, list[float]], max_minutes: float) -> list[str]:
+    """
+    :return: For each third of the wall-clock budget, in training minutes, the mean over seeds of each seed's mean
+        any-step success minus the zero-action floor at the evaluations in that third (the last also holds the
+        evaluation made as the budget ran out); "-" where a seed has no floor or no evaluation there
+    """
+    edges = np.linspace(0.0, max_minutes, 4)
+    edges[-1] = np.inf
+    cells = []
+    for lo, hi in itertools.pairwise(edges):
+        means = []
+        for s in summaries:
+            minutes, success = np.asarray(s.get("curve_train_seconds", [])) / 60, np.asarray(s["curve_success_any"])
+            floor = floors.get(s["seed"], [])
+            inside = np.flatnonzero((minutes >= lo) & (minutes < hi))
+            if len(minutes) != len(success) or not len(inside) or len(floor) <= inside[-1]:
+                break
+            means.append(np.mean(success[inside] - np.asarray(floor)[inside]))
+        cells.append(f"{np.mean(means):+.2f}" if len(means) == len(summaries) else "-")
+    return cells
+
+
 def _at_milestones(summaries: list[dict[str, Any]], milestones: Iterable[int]) -> list[str]:
     """
     :return: For each milestone, the mean over seeds of the evaluation at that env step: any-step / final-step
@@ -808,6 +831,8 @@ def write_report(suite: Suite, results: Path) -> str:
                "any step over the zero-action floor, first / last 5 evaluations"]  # fmt: skip
     lines = ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns)]
     milestone_lines: list[str] = []
+    # Tasks on a wall-clock budget are also read by training minutes: their runs end at different env steps.
+    minutes_lines: list[str] = []
     milestones = sorted({step for task in suite.tasks.values() for step in task.milestones})
     commands, machines = [], set()
     for env_id, task in suite.tasks.items():
@@ -844,6 +869,9 @@ def write_report(suite: Suite, results: Path) -> str:
             )
             if task.milestones:
                 milestone_lines.append(f"| {env_id} | {agent} | " + " | ".join(_at_milestones(summaries, milestones)) + " |")
+            if task.max_minutes:
+                cells = [f"{task.max_minutes:g}", *_over_floor_by_minutes(summaries, floors, task.max_minutes)]
+                minutes_lines.append(f"| {env_id} | {agent} | " + " | ".join(cells) + " |")
             commands.append(summaries[0].get("command", "").replace(f"{ROOT}/", ""))
             machines.update(s["machine"] for s in summaries if "machine" in s)
             x_keys = {"curve_timesteps": 1.0}
@@ -868,6 +896,10 @@ def write_report(suite: Suite, results: Path) -> str:
         header = ["task", "agent", *(f"{step:,} steps" for step in milestones)]
         lines += ["", "Any-step / final-step success / time at goal / final distance to the goal, at each milestone:", ""]
         lines += ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header), *milestone_lines]
+    if minutes_lines:
+        header = ["task", "agent", "budget (minutes)", "first third", "second third", "last third"]
+        lines += ["", "Any-step success over the zero-action floor by thirds of the training minutes (mean over seeds):", ""]
+        lines += ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header), *minutes_lines]
     if machines:
         lines += ["", "Machines: " + "; ".join(sorted(machines))]
     if any(commands):

@@ -147,6 +147,30 @@ def test_report_pairs_each_seed_with_its_zero_action_floor(tmp_path):
     assert (tmp_path / "curves_FetchPush-v4.png").exists()
 
 
+def test_report_reads_wall_clock_runs_by_thirds_of_their_training_minutes(tmp_path):
+    suite = Suite({"FetchPush-v4": Task(1000, 10, max_minutes=3)}, ["contrastive_rl"], [0, 1])
+    # Seed 1 is slower: its runs end at different env steps, and the budget's last evaluation comes after 3 minutes.
+    minutes = {0: [0.5, 1.0, 1.5, 2.0, 2.5, 3.1], 1: [0.9, 1.8, 2.7, 3.05]}
+    for seed, at in minutes.items():
+        run = tmp_path / "FetchPush-v4" / "contrastive_rl" / f"seed_{seed}"
+        run.mkdir(parents=True)
+        curve = [0.1 * (i + 1) for i in range(len(at))]
+        summary = {"seed": seed, "steps": 10 * len(at), "success_final": 0.0, "success_any": curve[-1],
+                   "train_seconds": 180.0, "curve_timesteps": [10 * (i + 1) for i in range(len(at))],
+                   "curve_train_seconds": [60 * m for m in at], "curve_success_any": curve,
+                   "curve_success_final": [0.0] * len(at)}  # fmt: skip
+        (run / "summary.json").write_text(json.dumps(summary))
+        (tmp_path / f"zero_action_FetchPush-v4_seed_{seed}.json").write_text(json.dumps([0.1] * 6))
+    table = write_report(suite, tmp_path)
+    row = next(line for line in table.splitlines() if line.startswith("| FetchPush-v4 | contrastive_rl | 3 |"))
+    # Seed 0 over its floor: 0.0 | 0.1, 0.2 | 0.3, 0.4, 0.5; seed 1: 0.0 | 0.1 | 0.2, 0.3.
+    np.testing.assert_allclose([float(cell) for cell in row.split("|")[4:7]], [0.0, 0.125, 0.325], atol=0.0051)
+    (tmp_path / "zero_action_FetchPush-v4_seed_1.json").write_text(json.dumps([0.1] * 3))  # short of seed 1's last
+    table = write_report(suite, tmp_path)
+    row = next(line for line in table.splitlines() if line.startswith("| FetchPush-v4 | contrastive_rl | 3 |"))
+    assert row.split("|")[6].strip() == "-" and np.isclose(float(row.split("|")[5]), 0.125, atol=0.0051)
+
+
 def test_the_floor_is_drawn_to_the_longest_runs_last_evaluation_and_no_further():
     runs = {"a": [{"curve_timesteps": [10, 20, 30]}], "b": [{"curve_timesteps": [10, 20]}, {"curve_timesteps": [10]}]}
     steps, floor = floor_curve({0: [0.1] * 10, 1: [0.3, 0.3, 0.5, 0.3]}, runs, eval_freq=10)
