@@ -243,6 +243,9 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     # row's 255 negatives are its own episode's goals: the failing critics rank a row's future goal first little more
     # often than one that only tells episodes apart would (benchmarks.diagnose's episode chance).
     "contrastive_rl_16_per_episode": ("contrastive_rl", {"transitions_per_episode": 16}),
+    # STABLE_CRL's choices one at a time on the entry, first its layer norm (after every hidden layer of every tower):
+    # STABLE_CRL as a whole stays at the FetchPush floor, and its choices were never measured apart on push.
+    "contrastive_rl_layer_norm": ("contrastive_rl", {"policy_kwargs": {"layer_norm": True}}),
     # The data axis: the FetchPush entry's collection (64 env steps a rollout) over other numbers of envs and updates
     # per env step.
     **{
@@ -478,7 +481,7 @@ SUITES = {
             # is this rung's axis). The shipped entry's own runs at this protocol are fetch_push_60's (evaluated every
             # 10k). TD InfoNCE's recipe, level with STABLE_CRL over the reach rungs, joined later: its paper
             # reports online gains on Fetch push among others. Then both with the entry's actor goals, and the entry
-            # with weight decay, and with batches that hold 16 transitions per episode.
+            # with weight decay, with batches that hold 16 transitions per episode, and with layer norm.
             "FetchPush-v4": Task(
                 150_000,
                 10_000,
@@ -493,6 +496,7 @@ SUITES = {
                     "contrastive_rl_4envs_utd_1_1",
                     *(f"contrastive_rl_weight_decay_{str(decay).replace('.', '_')}" for decay in WEIGHT_DECAYS),
                     "contrastive_rl_16_per_episode",
+                    "contrastive_rl_layer_norm",
                 ),
             ),
             # The sawyer rung, on the paper code's 7-d goal: the push rung's winner (the shipped entry), the reach
