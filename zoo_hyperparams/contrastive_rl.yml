@@ -38,8 +38,8 @@ FetchPush-v4:
   env_wrapper: sb3_contrastive.envs.state_goals.FetchStateGoal
   # For a CPU box: 4 envs and 32 updates per 64 env steps (update-to-data ratio 1/2; beside another run on
   # 2 cores 76-95 env steps/s on an Intel Xeon, 76 beside a second run of itself, ~55 on an AMD EPYC) instead of the
-  # paper's 1 update per env step; 1/4 (4 or 8 envs) measured level per minute and behind per env step, 8 envs at
-  # 1/8 behind on both (benchmarks/RESULTS.md, "The data axis on FetchPush").
+  # paper's 1 update per env step; 1/4 (4 or 8 envs) measured level per minute and behind per env step, 1/8 (4 or 8
+  # envs) and 8 envs at 1/2 behind on both (benchmarks/RESULTS.md, "The data axis on FetchPush").
   n_envs: 4
   train_freq: 16
   gradient_steps: 32
