@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 import yaml
+from sb3_contrib import TQC
 from stable_baselines3 import SAC, TD3, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.noise import NormalActionNoise
@@ -23,6 +24,9 @@ ALGORITHMS: dict[str, tuple[type[BaseAlgorithm], Path]] = {
     "contrastive_rl": (ContrastiveRL, ZOO_FILE),
     "sac_her": (SAC, ROOT / "benchmarks" / "baselines" / "sac_her.yml"),
     "td3_her": (TD3, ROOT / "benchmarks" / "baselines" / "td3_her.yml"),
+    # sb3-contrib's TQC + HER: rl-zoo's Fetch entries (for a GPU), and the same scaled down for a CPU.
+    "tqc_her": (TQC, ROOT / "benchmarks" / "baselines" / "tqc_her.yml"),
+    "tqc_her_cpu": (TQC, ROOT / "benchmarks" / "baselines" / "tqc_her_cpu.yml"),
 }
 # Keys of the rl-zoo format that are not arguments of the algorithm.
 ZOO_ONLY = {"n_timesteps", "policy", "frame_stack", "callback", "monitor_kwargs"}

@@ -185,6 +185,15 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     # arithmetic per update), at 1/8.
     "sac_her_zoo_push_utd_1_8": ("sac_her", {"gamma": 0.95, "learning_rate": 1e-3, "tau": 0.05, "gradient_steps": 8}),
     "sac_her_8envs_utd_1_8": ("sac_her", SAC_HER_8ENVS_UTD_1_8),
+    # SAC + HER with rl-zoo's FetchPush settings and the larger batch that stands in for HER's many workers
+    # (DLR-RM/stable-baselines3#318), at the learning compute of ContrastiveRL's entry: 67 ms an update of batch 1024
+    # at one thread, one update per 8 env steps (8.4 ms per env step; the entry's 10).
+    "sac_her_batch_1024_utd_1_8": (
+        "sac_her",
+        {"batch_size": 1024, "gradient_steps": 8, "gamma": 0.95, "learning_rate": 1e-3, "tau": 0.05},
+    ),
+    # sb3-contrib's TQC + HER, rl-zoo's FetchPush agent, scaled down for a CPU (benchmarks/baselines/tqc_her_cpu.yml).
+    "tqc_her_cpu": ("tqc_her_cpu", {}),
     # The same on the sawyer tasks: HER samples once every env has ended an episode, and 8 of 150 steps take 1,200.
     "sac_her_8envs_utd_1_8_sawyer": ("sac_her", {**SAC_HER_8ENVS_UTD_1_8, "learning_starts": 8 * 150}),
     # The later contrastive-RL recipes (sb3_contrastive.crl.JAXGCRL and STABLE_CRL; TD InfoNCE's loss is above, its
@@ -440,6 +449,13 @@ SUITES = {
         tasks={"FetchPush-v4": PAPER_BUDGET},
         agents=["contrastive_rl", "sac_her_8envs_utd_1_8"],
         seeds=[0],
+    ),
+    # SB3's HER agents as SB3's maintainers configure them (observations normalised, rewards not) beside the
+    # entry, at the paper's budget on two seeds: SAC at its strongest CPU setting and rl-zoo's TQC scaled for a CPU.
+    "her_baselines": Suite(
+        tasks={"FetchPush-v4": PAPER_BUDGET},
+        agents=["contrastive_rl", "sac_her_batch_1024_utd_1_8", "tqc_her_cpu"],
+        seeds=[0, 1],
     ),
     # The same protocol on sawyer push with the paper code's 7-d goal, through its yaml entry.
     "sawyer_push_1m": Suite(

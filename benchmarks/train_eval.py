@@ -235,6 +235,9 @@ def train_eval(
         # --session-minutes stop, which --resume goes on from).
         "complete": model.num_timesteps >= steps or session_budget >= run_budget,
         "overrides": {key: repr(value) for key, value in (overrides or {}).items()},
+        # What VecNormalize scaled during training (both False without it).
+        "norm_obs": isinstance(env, VecNormalize) and env.norm_obs,
+        "norm_reward": isinstance(env, VecNormalize) and env.norm_reward,
         "init_from": None if init_from is None else str(init_from),
         "train_seconds": round(train_seconds, 1),
         "env_steps_per_second": round(model.num_timesteps / train_seconds, 1),

@@ -1,14 +1,18 @@
 """The benchmark runner: suites that name real envs and configs, jobs in their own processes, launchers, the report."""
 
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import gymnasium_robotics
 import numpy as np
 import pytest
+import rl_zoo3
 import torch as th
+import yaml
 from gymnasium.wrappers import TimeLimit
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3 import HerReplayBuffer
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from benchmarks.diagnose import SUCCESS_KEY, buffer_episodes, critic_metrics, diagnose, object_metrics
 from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, evaluate_strings, load_hyperparams, make_action_noise
@@ -27,7 +31,7 @@ from benchmarks.suite import (
     suite_jobs,
     write_report,
 )
-from benchmarks.train_eval import make_envs, parse_overrides, train_eval
+from benchmarks.train_eval import make_envs, parse_overrides, run_settings, train_eval
 from benchmarks.zero_action import suite_floors, zero_action_success
 from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.common.datasets import Episode, collect_episodes
@@ -462,3 +466,40 @@ def test_diagnose_scores_a_run_on_held_out_episodes_and_its_training_buffer(tmp_
         assert np.isclose(scores["logit_gap"], scores["logits_pos"] - scores["logits_neg"])
         assert 0.0 <= scores["binary_accuracy"] <= 1.0 and 0.0 <= scores["categorical_accuracy"] <= 1.0
     assert critic["training_buffer_checkpoint"].endswith(f"step_{summary['steps']}"), "the finished run's buffer"
+
+
+HER_ALGOS = [algo for algo in ALGORITHMS if algo != "contrastive_rl"]
+
+
+@pytest.mark.parametrize("algo", HER_ALGOS)
+def test_her_baselines_normalise_observations_and_goals_never_rewards(algo):
+    # Every entry through train_eval's own code path (run_settings, then make_envs), one env each to stay cheap.
+    entries = yaml.safe_load(ALGORITHMS[algo][1].read_text())
+    for env_id in entries:
+        _, hyperparams, env_settings = run_settings(env_id, algo)
+        assert hyperparams["replay_buffer_class"] is HerReplayBuffer, (algo, env_id)
+        env, eval_env = make_envs(env_id, gamma=hyperparams.get("gamma", 0.99), seed=0, **{"normalize": False, **env_settings, "n_envs": 1})
+        if env_settings.get("normalize"):
+            assert isinstance(env, VecNormalize) and env.norm_obs, (algo, env_id)
+        assert not (isinstance(env, VecNormalize) and env.norm_reward), (algo, env_id)
+        env.close()
+        eval_env.close()
+
+
+def test_tqc_her_is_rl_zoos_fetch_entries_under_the_v4_ids():
+    zoo = yaml.safe_load((Path(rl_zoo3.__file__).parent / "hyperparams" / "tqc.yml").read_text())
+    ours = yaml.safe_load(ALGORITHMS["tqc_her"][1].read_text())
+    for task in ("FetchPush", "FetchSlide", "FetchPickAndPlace"):
+        theirs = evaluate_strings(zoo[f"{task}-v1"])
+        assert load_hyperparams(f"{task}-v4", "tqc_her") == (
+            int(theirs["n_timesteps"]),
+            {key: value for key, value in theirs.items() if key not in ("n_timesteps", "policy")},
+        )
+        assert ours[f"{task}-v4"]["policy"] == theirs["policy"]
+    # The CPU entry keeps rl-zoo's agent and scales its compute per env step.
+    _, cpu = load_hyperparams("FetchPush-v4", "tqc_her_cpu")
+    _, gpu = load_hyperparams("FetchPush-v4", "tqc_her")
+    assert {k: cpu[k] for k in ("gamma", "learning_rate", "tau", "replay_buffer_kwargs")} == {
+        k: gpu[k] for k in ("gamma", "learning_rate", "tau", "replay_buffer_kwargs")
+    }
+    assert cpu["batch_size"] < gpu["batch_size"] and cpu["gradient_steps"] < cpu["train_freq"] * cpu["n_envs"]

@@ -1,7 +1,8 @@
 # SB3 SAC + HerReplayBuffer, the benchmarks' first baseline, in rl-baselines3-zoo format:
 #   python -m sb3_contrastive.zoo train --algo sac --env FetchReach-v4 -conf benchmarks/baselines/sac_her.yml
 # Fetch: rl_zoo3's tuned FetchReach entry (hyperparams/sac.yml and her.yml: batch 256, gamma 0.95,
-# lr 1e-3, [64, 64], 4 future goals per transition, VecNormalize of observations and rewards).
+# lr 1e-3, [64, 64], 4 future goals per transition, VecNormalize),
+# with VecNormalize on observations and goals only (not rewards).
 # The paper's longer tasks (mazes, push, sawyer, ant) keep that and take gamma 0.99, lr 3e-4 and the
 # networks of ContrastiveRL's Table 2 ([256, 256]).
 
@@ -18,7 +19,10 @@ FetchReach-v4: &fetch
   replay_buffer_class: HerReplayBuffer
   replay_buffer_kwargs: "dict(goal_selection_strategy='future', n_sampled_goal=4)"
   policy_kwargs: "dict(net_arch=[64, 64])"
-  normalize: True
+  # Observations and goals only, as OpenAI's HER baselines and SB3's maintainers normalise them for off-policy HER
+  # agents (hill-a/stable-baselines#198, DLR-RM/stable-baselines3#819): VecNormalize's default also scales rewards,
+  # which turns HER's relabelled 0/-1 rewards into a moving target.
+  normalize: "dict(norm_obs=True, norm_reward=False)"
 
 sb3_contrastive/PointReach-v0:
   <<: *fetch
