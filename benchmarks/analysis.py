@@ -29,7 +29,7 @@ from stable_baselines3 import SAC, HerReplayBuffer
 
 from benchmarks.hyperparams import load_hyperparams
 from sb3_contrastive import ContrastiveRL
-from sb3_contrastive.common.analysis import critic_features, gradient_similarity, linear_probe, tsne_embedding
+from sb3_contrastive.crl.analysis import critic_features, gradient_similarity, linear_probe, tsne_embedding
 from sb3_contrastive.envs import PointMazeEnv
 
 

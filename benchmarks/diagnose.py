@@ -43,8 +43,8 @@ from benchmarks.train_eval import make_envs, make_parser, parse_overrides, recor
 from sb3_contrastive.common.buffers import EpisodicGoalBuffer
 from sb3_contrastive.common.checkpoints import latest_checkpoint
 from sb3_contrastive.common.datasets import Episode, collect_episodes
-from sb3_contrastive.common.losses import logit_separation
-from sb3_contrastive.crl.crl import ContrastiveRL
+from sb3_contrastive.crl import ContrastiveRL
+from sb3_contrastive.crl.losses import logit_separation
 
 # The slots of the gripper's and the object's xyz in each task's "observation" vector (gymnasium-robotics'
 # Fetch: grip_pos then object_pos; sb3_contrastive's sawyer: hand xyz, gripper opening, object xyz).

@@ -15,13 +15,14 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.noise import NormalActionNoise
 from torch import nn
 
-from sb3_contrastive import ContrastiveRL
+from sb3_contrastive import GCBC, ContrastiveRL
 
 ROOT = Path(__file__).resolve().parents[1]
 ZOO_FILE = ROOT / "zoo_hyperparams" / "contrastive_rl.yml"
 # Algorithm name -> (class, rl-zoo hyperparameter file).
 ALGORITHMS: dict[str, tuple[type[BaseAlgorithm], Path]] = {
     "contrastive_rl": (ContrastiveRL, ZOO_FILE),
+    "gcbc": (GCBC, ROOT / "zoo_hyperparams" / "gcbc.yml"),
     "sac_her": (SAC, ROOT / "benchmarks" / "baselines" / "sac_her.yml"),
     "td3_her": (TD3, ROOT / "benchmarks" / "baselines" / "td3_her.yml"),
     # sb3-contrib's TQC + HER: rl-zoo's Fetch entries (for a GPU), and the same scaled down for a CPU.

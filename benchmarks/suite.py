@@ -46,7 +46,7 @@ import torch as th
 from torch import nn
 
 from sb3_contrastive.common.checkpoints import latest_checkpoint
-from sb3_contrastive.crl.crl import CRITIC_LOSSES, GCBC, JAXGCRL, STABLE_CRL, TD_INFONCE
+from sb3_contrastive.crl import CRITIC_LOSSES, JAXGCRL, STABLE_CRL, TD_INFONCE, with_preset
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
@@ -66,22 +66,11 @@ REFERENCE_DETAILS: dict[str, dict[str, Any]] = {
 }
 
 
-def merge_settings(*settings: dict[str, Any]) -> dict[str, Any]:
-    """:return: The settings, later ones first, with their ``policy_kwargs`` merged rather than replaced"""
-    merged: dict[str, Any] = {}
-    for setting in settings:
-        policy_kwargs = {**merged.get("policy_kwargs", {}), **setting.get("policy_kwargs", {})}
-        merged.update(setting)
-        if policy_kwargs:
-            merged["policy_kwargs"] = policy_kwargs
-    return merged
-
-
 # "contrastive_rl" (no overrides) is the shipped defaults: the best combination measured.
 ABLATION_AGENTS: dict[str, dict[str, Any]] = {
     "contrastive_rl_previous": PREVIOUS_DEFAULTS,
-    **{f"contrastive_rl_{name}": merge_settings(PREVIOUS_DEFAULTS, detail) for name, detail in REFERENCE_DETAILS.items()},
-    "contrastive_rl_reference": merge_settings(PREVIOUS_DEFAULTS, *REFERENCE_DETAILS.values()),
+    **{f"contrastive_rl_{name}": with_preset(PREVIOUS_DEFAULTS, detail) for name, detail in REFERENCE_DETAILS.items()},
+    "contrastive_rl_reference": with_preset(PREVIOUS_DEFAULTS, *REFERENCE_DETAILS.values()),
 }
 # JAXGCRL's choices undone one at a time: which of them keeps the policy at the goal (benchmarks/RESULTS.md, "reach
 # and stay").
@@ -114,9 +103,9 @@ SAC_HER_8ENVS_UTD_1_8: dict[str, Any] = {
     "learning_rate": 1e-3,
 }
 # The paper's binary NCE with JaxGCRL's -L2 energy alone (the reach-and-stay fix measured on PointReach).
-NCE_L2 = merge_settings(PAPER_NCE, {"policy_kwargs": {"energy": "l2"}})
+NCE_L2 = with_preset(PAPER_NCE, {"policy_kwargs": {"energy": "l2"}})
 # TD InfoNCE, a critic that bootstraps (it values the policy being learned, as SAC + HER's does), with the -L2 energy.
-TD_INFONCE_L2 = merge_settings(PAPER_NCE, {"loss": "td_infonce", "policy_kwargs": {"energy": "l2"}})
+TD_INFONCE_L2 = with_preset(PAPER_NCE, {"loss": "td_infonce", "policy_kwargs": {"energy": "l2"}})
 # Reach and stay, the issue's candidate causes beyond the critic's energy, each one change to a recipe: goals that
 # command the target at rest (the env's declared velocities joined to the goal, zero in the commanded goal), and a
 # shorter horizon (gamma 0.9: ~10 steps of a 50-step episode instead of nearly all of it; 0.8 and 0.7, ~5 and ~3
@@ -152,7 +141,7 @@ STABLE_AT_TASK_WIDTH = {
     **STABLE_CRL,
     "policy_kwargs": {k: v for k, v in STABLE_CRL["policy_kwargs"].items() if k != "net_arch"},
 }
-TD_INFONCE_AT_TASK_WIDTH = merge_settings(
+TD_INFONCE_AT_TASK_WIDTH = with_preset(
     PAPER_NCE,
     {**TD_INFONCE, "policy_kwargs": {k: v for k, v in TD_INFONCE["policy_kwargs"].items() if k != "net_arch"}},
     {"gamma": 0.99},
@@ -172,7 +161,7 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     # The paper code's details with the goal the ids give (the object's position) instead of the yaml's env_wrapper.
     "contrastive_rl_reference_object_goal": (
         "contrastive_rl",
-        merge_settings(ABLATION_AGENTS["contrastive_rl_reference"], {"env_wrapper": None}),
+        with_preset(ABLATION_AGENTS["contrastive_rl_reference"], {"env_wrapper": None}),
     ),
     "sac_her": ("sac_her", {}),
     "td3_her": ("td3_her", {}),
@@ -200,14 +189,14 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     # recipe below).
     "contrastive_rl_jaxgcrl": ("contrastive_rl", JAXGCRL),
     **{
-        f"contrastive_rl_jaxgcrl_{name}": ("contrastive_rl", merge_settings(JAXGCRL, change))
+        f"contrastive_rl_jaxgcrl_{name}": ("contrastive_rl", with_preset(JAXGCRL, change))
         for name, change in JAXGCRL_ABLATIONS.items()
     },
     # The paper's binary NCE as the reach entries held it before they took JAXGCRL, with JaxGCRL's energy alone.
     "contrastive_rl_nce_l2": ("contrastive_rl", NCE_L2),
     "contrastive_rl_td_infonce_l2": ("contrastive_rl", TD_INFONCE_L2),
     **{
-        f"{name}_{change_name}": ("contrastive_rl", merge_settings(recipe, change))
+        f"{name}_{change_name}": ("contrastive_rl", with_preset(recipe, change))
         for name, recipe in REACH_AND_STAY_RECIPES.items()
         for change_name, change in REACH_AND_STAY_CHANGES.items()
     },
@@ -215,12 +204,12 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     **{
         f"contrastive_rl_actor_goals_{name}": (
             "contrastive_rl",
-            merge_settings(PAPER_NCE, {"random_goal_fraction": fraction, "double_actor_batch": False}),
+            with_preset(PAPER_NCE, {"random_goal_fraction": fraction, "double_actor_batch": False}),
         )
         for name, fraction in ACTOR_GOALS.items()
     },
-    # Goal-conditioned behaviour cloning, the paper's GCBC baseline, online (sb3_contrastive.crl.GCBC).
-    "gcbc": ("contrastive_rl", GCBC),
+    # Goal-conditioned behaviour cloning, the paper's GCBC baseline, online (sb3_contrastive.GCBC).
+    "gcbc": ("gcbc", {}),
     "contrastive_rl_stable": ("contrastive_rl", STABLE_AT_TASK_WIDTH),
     "contrastive_rl_td_infonce_code": ("contrastive_rl", TD_INFONCE_AT_TASK_WIDTH),
     # Both with the shipped entry's actor goals (every row twice, with its own future goal and a random one, as the
@@ -229,7 +218,7 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     **{
         f"{name}_doubled_actor_batch": (
             "contrastive_rl",
-            merge_settings(recipe, REFERENCE_DETAILS["doubled_actor_batch"]),
+            with_preset(recipe, REFERENCE_DETAILS["doubled_actor_batch"]),
         )
         for name, recipe in (
             ("contrastive_rl_stable", STABLE_AT_TASK_WIDTH),

@@ -50,10 +50,10 @@ from stable_baselines3.common.vec_env import (
 )
 
 from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, evaluate_strings, load_hyperparams, make_action_noise, make_wrapper
-from sb3_contrastive.common.analysis import transfer_representations
 from sb3_contrastive.common.callbacks import WallClockBudget
 from sb3_contrastive.common.checkpoints import ResumableCheckpoint, latest_checkpoint, load_checkpoint
 from sb3_contrastive.common.evaluation import GoalDistanceInfo, GoalEvalCallback, evaluate_success
+from sb3_contrastive.crl.analysis import transfer_representations
 
 gym.register_envs(gymnasium_robotics)
 RUN_FILE = "run.json"  # the command line of a run, which --resume repeats

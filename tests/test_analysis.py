@@ -10,7 +10,7 @@ from stable_baselines3 import SAC, HerReplayBuffer
 
 from benchmarks.analysis import write_table
 from sb3_contrastive import ContrastiveRL
-from sb3_contrastive.common.analysis import (
+from sb3_contrastive.crl.analysis import (
     critic_features,
     gradient_similarity,
     linear_probe,

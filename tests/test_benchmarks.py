@@ -478,7 +478,9 @@ def test_her_baselines_normalise_observations_and_goals_never_rewards(algo):
     for env_id in entries:
         _, hyperparams, env_settings = run_settings(env_id, algo)
         assert hyperparams["replay_buffer_class"] is HerReplayBuffer, (algo, env_id)
-        env, eval_env = make_envs(env_id, gamma=hyperparams.get("gamma", 0.99), seed=0, **{"normalize": False, **env_settings, "n_envs": 1})
+        env, eval_env = make_envs(
+            env_id, gamma=hyperparams.get("gamma", 0.99), seed=0, **{"normalize": False, **env_settings, "n_envs": 1}
+        )
         if env_settings.get("normalize"):
             assert isinstance(env, VecNormalize) and env.norm_obs, (algo, env_id)
         assert not (isinstance(env, VecNormalize) and env.norm_reward), (algo, env_id)

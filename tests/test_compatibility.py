@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sb3_contrastive import ContrastiveRL
-from tests.fixtures.make_fixtures import RUNS, short_run_losses
+from tests.fixtures.make_fixtures import RUNS, offline_gcbc_losses, short_run_losses
 
 FIXTURES = Path(__file__).parent / "fixtures"
 RECORDED = json.loads((FIXTURES / "short_run_losses.json").read_text())
@@ -23,10 +23,9 @@ def test_zips_saved_before_the_split_load_without_an_env_and_predict_the_same_ac
     np.testing.assert_allclose(actions, expected, rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("name", list(RUNS))
+@pytest.mark.parametrize("name", [*RUNS, "gcbc_offline"])
 def test_short_fixed_seed_runs_log_the_losses_recorded_before_the_split(name):
-    image, kwargs = RUNS[name]
-    losses = short_run_losses(image, kwargs)
+    losses = offline_gcbc_losses() if name == "gcbc_offline" else short_run_losses(*RUNS[name])
     recorded = RECORDED[name]
     assert len(losses) == len(recorded)
     # None where a configuration logs no such value (GCBC trains no critic and has no entropy term).

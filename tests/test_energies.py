@@ -7,7 +7,7 @@ import pytest
 import torch as th
 
 from sb3_contrastive import ContrastiveRL
-from sb3_contrastive.common.energies import ENERGIES, energy
+from sb3_contrastive.crl.energies import ENERGIES, energy
 from tests.conftest import FAST, make_point_env
 
 PHI = th.tensor([[[1.0, 0.0], [3.0, 4.0]]])

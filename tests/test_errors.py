@@ -1,5 +1,7 @@
 """Bad input gets an error that says what is wrong and how to fix it."""
 
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -89,7 +91,7 @@ def test_nan_observation_is_a_clear_error():
 @pytest.mark.parametrize(
     ("kwargs", "error", "message"),
     [
-        (dict(tau=1.5), ValueError, r"tau must lie in \[0, 1\], got 1.5"),
+        (dict(tau=1.5, loss="c_learning"), ValueError, r"tau must lie in \[0, 1\], got 1.5"),
         (dict(bc_coef=-0.1), ValueError, r"bc_coef must lie in \[0, 1\], got -0.1"),
         (dict(relabel_epsilon=-1.0), ValueError, r"relabel_epsilon must be None \(no filter\) or >= 0, got -1.0"),
         (dict(ent_coef="auto_0"), ValueError, "The initial value of ent_coef must be positive, got 'auto_0'"),
@@ -150,3 +152,58 @@ def test_non_finite_critic_loss_is_a_clear_error():
     model = ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, "gradient_steps": 1}, learning_rate=1e6)
     with pytest.raises(FloatingPointError, match="The critic loss became nan after 2 gradient steps: lower the learning"):
         model.learn(400)
+
+
+STATE_TOWERS = {"net_arch": [32, 32]}
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "option"),
+    [
+        # Algorithm options that the chosen objective has no use for.
+        (dict(logsumexp_coef=0.1), "logsumexp_coef"),  # the NCE loss has no logsumexp regulariser
+        (dict(loss="td_infonce", logsumexp_coef=0.1), "logsumexp_coef"),
+        (dict(tau=0.01), "tau"),  # no target critic without a TD loss
+        (dict(target_entropy=-2.0), "target_entropy"),  # a fixed ent_coef
+        # Goal-conditioned behaviour cloning (bc_coef=1) trains no critic.
+        (dict(bc_coef=1.0, loss="cpc"), "loss"),
+        (dict(bc_coef=1.0, relabel_epsilon=0.1), "relabel_epsilon"),
+        (dict(bc_coef=1.0, transitions_per_episode=2), "transitions_per_episode"),
+        (dict(bc_coef=1.0, ent_coef="auto"), "ent_coef"),
+        (dict(bc_coef=1.0, tau=0.01), "tau"),
+        # Policy options of another critic.
+        (dict(policy_kwargs={**STATE_TOWERS, "initial_temperature": 0.5}), "initial_temperature"),  # the dot energy
+        (dict(policy_kwargs={**STATE_TOWERS, "density_min_std": 0.1}), "density_min_std"),
+        (dict(policy_kwargs={**STATE_TOWERS, "decoder_channels": (64, 32, 16, 8)}), "decoder_channels"),
+        (dict(loss="model_based", policy_kwargs={**STATE_TOWERS, "energy": "l2"}), "energy"),
+        (dict(loss="model_based", policy_kwargs={**STATE_TOWERS, "normalize_repr": True}), "normalize_repr"),
+        (dict(loss="model_based", policy_kwargs={**STATE_TOWERS, "repr_dim": 16}), "repr_dim"),
+        (dict(policy_kwargs={**STATE_TOWERS, "target_critic": True}), "target_critic"),  # nothing reads it
+        (dict(loss="c_learning", policy_kwargs={**STATE_TOWERS, "target_critic": False}), "target_critic=False"),
+        (dict(loss="c_learning", policy_kwargs={**STATE_TOWERS, "goal_conditioned_critic": True}), "goal_conditioned_critic"),
+    ],
+)
+def test_an_option_the_configuration_does_not_use_is_refused_by_name(kwargs, option):
+    with pytest.raises(
+        ValueError, match=rf"^{re.escape(option)} is set, which this configuration cannot honour: .+; remove it"
+    ):
+        ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, **kwargs})
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(loss="cpc", logsumexp_coef=0.1),
+        dict(loss="c_learning", tau=0.01, policy_kwargs={**STATE_TOWERS, "target_critic": True}),
+        dict(ent_coef="auto", target_entropy=-2.0),
+        dict(policy_kwargs={**STATE_TOWERS, "energy": "cosine", "initial_temperature": 0.5}),
+        dict(loss="model_based", policy_kwargs={**STATE_TOWERS, "density_min_std": 0.1}),
+        dict(loss="td_infonce", policy_kwargs={**STATE_TOWERS, "goal_conditioned_critic": False}),
+    ],
+)
+def test_the_same_options_are_taken_where_the_configuration_uses_them(kwargs):
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, **kwargs})
+    for name, value in kwargs.pop("policy_kwargs", {}).items():
+        assert getattr(model.policy, name) == value, name
+    for name, value in kwargs.items():
+        assert getattr(model, name) == value, name

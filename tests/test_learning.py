@@ -6,7 +6,7 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.common.evaluation import evaluate_success
-from sb3_contrastive.crl.crl import CRITIC_LOSSES
+from sb3_contrastive.crl.losses import CRITIC_LOSSES
 
 pytestmark = pytest.mark.slow
 

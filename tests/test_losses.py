@@ -4,7 +4,7 @@ import math
 
 import torch as th
 
-from sb3_contrastive.common.losses import c_learning_loss, c_learning_weights, infonce_loss, logit_separation, nce_loss
+from sb3_contrastive.crl.losses import c_learning_loss, c_learning_weights, infonce_loss, logit_separation, nce_loss
 
 LOGITS = th.tensor([[[1.0, -2.0], [0.5, 3.0]]])
 

@@ -7,8 +7,8 @@ from gymnasium import spaces
 from gymnasium.wrappers import TimeLimit
 
 from sb3_contrastive import ContrastiveRL
-from sb3_contrastive.common.decoders import ImageDecoder
-from sb3_contrastive.crl.policies import DENSITY_COMPONENTS, FutureImageModel, FutureStateModel
+from sb3_contrastive.crl.decoders import ImageDecoder
+from sb3_contrastive.crl.density import DENSITY_COMPONENTS, FutureImageModel, FutureStateModel
 from tests.conftest import FAST, make_point_env
 from tests.goal_envs import ImageRingEnv
 

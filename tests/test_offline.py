@@ -3,14 +3,13 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-import torch as th
 from gymnasium.wrappers import RescaleAction, TimeLimit
 from stable_baselines3.common.callbacks import EvalCallback
 
-from sb3_contrastive import ContrastiveRL
+from sb3_contrastive import GCBC, ContrastiveRL
 from sb3_contrastive.common.datasets import Episode, collect_episodes, load_episodes, save_episodes_minari, save_episodes_npz
 from sb3_contrastive.common.evaluation import evaluate_success
-from sb3_contrastive.crl import GCBC
+from sb3_contrastive.crl import GCBC as GCBC_PRESET
 from sb3_contrastive.envs import PointReachEnv
 from tests.conftest import FAST, make_point_env
 
@@ -124,11 +123,12 @@ def test_offline_contrastive_rl_beats_behaviour_cloning(tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     save_episodes_minari("pointreach/random-v0", collect_episodes(gym.make(ENV_ID), 200, seed=0), gym.make(ENV_ID))
     success = {}
-    for name, bc_coef in (("crl", 0.05), ("bc", 1.0)):
-        # Table 3's choices (future goals for the actor, twin critics, repr_dim 16), at the online width for speed.
-        model = ContrastiveRL(
-            "MultiInputPolicy", gym.make(ENV_ID), batch_size=256, random_goal_fraction=0.0, bc_coef=bc_coef,
-            buffer_size=100_000, policy_kwargs=dict(n_critics=2, repr_dim=16), seed=0, device="cpu",
+    # Table 3's choices (future goals for the actor, twin critics, repr_dim 16), at the online width for speed.
+    crl = dict(bc_coef=0.05, policy_kwargs=dict(n_critics=2, repr_dim=16))
+    for name, algorithm, settings in (("crl", ContrastiveRL, crl), ("bc", GCBC, {})):
+        model = algorithm(
+            "MultiInputPolicy", gym.make(ENV_ID), batch_size=256, random_goal_fraction=0.0, buffer_size=100_000, seed=0,
+            device="cpu", **settings,
         )  # fmt: skip
         model.load_dataset("pointreach/random-v0")
         model.learn_offline(2_000)
@@ -151,10 +151,10 @@ def _straight_line_episodes(n: int, seed: int, steps: int = 8) -> list[Episode]:
     return episodes
 
 
-def test_gcbc_clones_the_action_that_leads_to_each_future_goal_and_leaves_the_critic_untrained():
-    """The GCBC preset's actor is the data's action given (s, future g): here the episode's one action."""
-    settings = {**FAST, **GCBC, "batch_size": 128, "learning_rate": 1e-3}
-    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **settings, seed=0)
+def test_gcbc_clones_the_action_that_leads_to_each_future_goal_with_no_critic():
+    """GCBC's actor is the data's action given (s, future g): here the episode's one action."""
+    settings = {**FAST, "policy_kwargs": {"net_arch": [32, 32]}, "batch_size": 128, "learning_rate": 1e-3}
+    model = GCBC("MultiInputPolicy", make_point_env(), **settings, seed=0)
 
     def action_error() -> float:
         errors = []
@@ -166,11 +166,11 @@ def test_gcbc_clones_the_action_that_leads_to_each_future_goal_and_leaves_the_cr
         return float(np.mean(errors))
 
     untrained = action_error()
-    critic_before = [p.detach().clone() for p in model.critic.parameters()]
     model.load_dataset(_straight_line_episodes(400, seed=0))
     model.learn_offline(1_500)
-    assert all(th.equal(before, after) for before, after in zip(critic_before, model.critic.parameters(), strict=True))
     # Measured: 0.68 untrained, 0.13 after 1,500 gradient steps (0.20 at lr 3e-4); the data's actions are uniform.
     assert untrained > 0.5 and action_error() < 0.2
-    with pytest.raises(ValueError, match="actor_encoder='own'"):
-        ContrastiveRL("MultiInputPolicy", make_point_env(), **GCBC, policy_kwargs=dict(actor_encoder="critic"))
+    assert sorted(name for name, _ in model.policy.named_children()) == ["actor"]
+    # The old way, the GCBC preset on ContrastiveRL, says what replaced it.
+    with pytest.raises(ValueError, match=r"use sb3_contrastive\.GCBC"):
+        ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, **GCBC_PRESET})

@@ -12,30 +12,30 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import set_random_seed
 from torch import nn
 
-from sb3_contrastive import ContrastiveRL
+from sb3_contrastive import GCBC, ContrastiveRL
 from sb3_contrastive.common.evaluation import evaluate_success
-from sb3_contrastive.common.losses import nce_loss
+from sb3_contrastive.common.off_policy import GoalOffPolicyAlgorithm
 from sb3_contrastive.common.precision import PRECISIONS, autocast
-from sb3_contrastive.crl import GCBC
-from sb3_contrastive.crl.crl import CRITIC_LOSSES
+from sb3_contrastive.crl.losses import CRITIC_LOSSES, nce_loss
 
 IMAGE_ENV = "sb3_contrastive/PointSpiral11x11Image-v0"
 
 
-def twins(env_id: str, steps: int, **settings) -> tuple[ContrastiveRL, ContrastiveRL]:
+def twins(
+    env_id: str, steps: int, algorithm: type[GoalOffPolicyAlgorithm] = ContrastiveRL, **settings
+) -> tuple[GoalOffPolicyAlgorithm, GoalOffPolicyAlgorithm]:
     """:return: a float32 and a bfloat16 model of the same initial weights, sharing one buffer of random steps"""
     models = [
-        ContrastiveRL(
+        algorithm(
             "MultiInputPolicy",
             gym.make(env_id),
             learning_starts=10**9,  # random actions only: the buffer fills, nothing trains
             batch_size=64,
             buffer_size=3_000,
             precision=precision,
-            policy_kwargs=dict(net_arch=[64, 64], repr_dim=16),
             seed=0,
             device="cpu",
-            **settings,
+            **{"policy_kwargs": dict(net_arch=[64, 64], repr_dim=16), **settings},
         )
         for precision in PRECISIONS
     ]
@@ -159,7 +159,9 @@ def test_learns_point_reach_in_bfloat16():
 
 @pytest.mark.parametrize("loss", [*CRITIC_LOSSES, "gcbc"])
 def test_every_objective_takes_the_float32_step_in_bfloat16(loss):
-    settings = dict(GCBC) if loss == "gcbc" else {"loss": loss}
+    # The density of vector goals sizes its own output, and GCBC has no critic: neither takes repr_dim.
+    settings = {"policy_kwargs": dict(net_arch=[64, 64])} if loss in ("gcbc", "model_based") else {}
+    settings = {**settings, **({"algorithm": GCBC} if loss == "gcbc" else {"loss": loss})}
     models = []
     for model in twins("sb3_contrastive/PointReach-v0", 600, **settings):
         set_random_seed(1)  # the same batch for both (the buffer draws with numpy, the actor with torch)

@@ -1,5 +1,5 @@
 """
-rl-baselines3-zoo with ContrastiveRL: registers ``contrastive_rl``, then runs rl_zoo3's own commands.
+rl-baselines3-zoo with ContrastiveRL and GCBC: registers ``contrastive_rl`` and ``gcbc``, then runs rl_zoo3's own commands.
 
     python -m sb3_contrastive.zoo train --algo contrastive_rl --env FetchReach-v4 -conf zoo_hyperparams/contrastive_rl.yml
     python -m sb3_contrastive.zoo enjoy --algo contrastive_rl --env FetchReach-v4 -f logs --exp-id 0 --no-render
@@ -23,6 +23,7 @@ from rl_zoo3 import exp_manager, hyperparams_opt, utils
 
 import sb3_contrastive  # registers the package's envs; also put into rl_zoo3's yaml namespaces below
 from sb3_contrastive.crl import ContrastiveRL
+from sb3_contrastive.gcbc import GCBC
 from sb3_contrastive.zoo.offline import train_offline
 from sb3_contrastive.zoo.samplers import convert_contrastive_rl_params, sample_contrastive_rl_params
 
@@ -32,13 +33,14 @@ ALGO = "contrastive_rl"
 
 def register() -> None:
     """
-    Add ContrastiveRL and its sampler to rl_zoo3's tables (shared dicts, mutated in place), register the
+    Add ContrastiveRL (with its sampler) and GCBC to rl_zoo3's tables (shared dicts, mutated in place), register the
     envs, and make ``sb3_contrastive`` a name in the namespaces where rl_zoo3 evaluates yaml strings
     (``exp_manager``) and ``-params`` values (``utils``), so that e.g.
     ``replay_buffer_class: "sb3_contrastive.EpisodicGoalBuffer"`` resolves.
     """
     gym.register_envs(gymnasium_robotics)
     rl_zoo3.ALGOS[ALGO] = ContrastiveRL
+    rl_zoo3.ALGOS["gcbc"] = GCBC
     hyperparams_opt.HYPERPARAMS_SAMPLER[ALGO] = sample_contrastive_rl_params
     hyperparams_opt.HYPERPARAMS_CONVERTER[ALGO] = convert_contrastive_rl_params
     for module in (exp_manager, utils):
@@ -54,7 +56,10 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"usage: python -m sb3_contrastive.zoo {{{','.join(COMMANDS)}}} [rl_zoo3 arguments]\n{__doc__}")
     command, arguments = argv[0], argv[1:]
     if command == "train" and not {"-conf", "--conf-file"} & set(arguments):
-        raise SystemExit("rl_zoo3 ships no contrastive_rl hyperparameters: pass -conf zoo_hyperparams/contrastive_rl.yml")
+        raise SystemExit(
+            "rl_zoo3 ships no contrastive_rl or gcbc hyperparameters: pass -conf zoo_hyperparams/contrastive_rl.yml "
+            "(or zoo_hyperparams/gcbc.yml)"
+        )
     register()
     sys.argv = [f"sb3_contrastive.zoo {command}", *arguments]
     if command == "train_offline":

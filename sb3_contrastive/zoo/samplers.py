@@ -4,7 +4,7 @@ from typing import Any
 
 import optuna
 
-from sb3_contrastive.crl.crl import CRITIC_LOSSES
+from sb3_contrastive.crl.losses import CRITIC_LOSSES
 
 NET_ARCH = {"small": [64, 64], "medium": [256, 256], "big": [512, 512]}
 

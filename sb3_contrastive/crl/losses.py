@@ -1,12 +1,22 @@
-"""Contrastive critic losses on a logits matrix ``L[n, i, j] = f_n(s_i, a_i, g_j)``.
+"""
+The critic objectives: losses on a logits matrix ``L[n, i, j] = f_n(s_i, a_i, g_j)``, and ``CRITIC_LOSSES``, the
+registry that ``ContrastiveRL(loss=...)`` reads.
 
 Row ``i`` of the batch holds a transition and its positive (future) goal ``g_i`` on the diagonal; the
 goals of the other rows are samples of the goal marginal ``p(g)`` and serve as negatives.
 """
 
+from collections.abc import Callable
+from typing import TYPE_CHECKING, NamedTuple
+
 import numpy as np
 import torch as th
 import torch.nn.functional as F
+
+from sb3_contrastive.common.buffers import GoalReplayBufferSamples
+
+if TYPE_CHECKING:
+    from sb3_contrastive.crl.crl import ContrastiveRL
 
 
 def nce_loss(logits: th.Tensor) -> th.Tensor:
@@ -138,3 +148,104 @@ def td_infonce_loss(next_logits: th.Tensor, random_logits: th.Tensor, target_log
     soft_labels = th.softmax(target_logits.detach(), dim=-1).repeat(n_critics, 1)
     bootstrapped = F.cross_entropy(random_logits.reshape(n_critics * batch_size, batch_size), soft_labels)
     return (1 - gamma) * positive + gamma * bootstrapped
+
+
+def td_target(model: "ContrastiveRL", data: GoalReplayBufferSamples, goals: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+    """
+    The bootstrap of the TD objectives, shared by all of them: the target critic's representations at the next state
+    and the policy's action there for ``goals``, ``a' ~ pi(. | s', g)``, and of ``goals`` themselves; no gradient.
+
+    :param model: The algorithm (its policy, actor and target critic)
+    :param data: A batch sampled with its next observations
+    :param goals: One goal per row, which conditions ``a'`` (and ``phi`` when the critic is goal-conditioned)
+    :return: ``(n_critics, B, d)`` target ``phi(s', a')`` and ``psi(goals)``
+    """
+    assert model.critic_target is not None and data.next_observations is not None
+    with th.no_grad():
+        next_states = model.policy.state(data.next_observations)
+        next_actions, _ = model.actor.action_log_prob(model.policy.actor_input(next_states, goals))
+        next_phi = model.critic_target.phi(model.policy.critic_input(next_states, goals), next_actions)
+        next_psi = model.critic_target.psi({model.policy.goal_key: goals})
+    return next_phi, next_psi
+
+
+# What an objective computes from a batch, the critic's representations of its states and actions (phi) and of its
+# goals (psi), and each row's random goal (the goal of the row before): the loss, the logits matrix whose
+# separation is logged (None: the objective has none), and the scalars it logs under train/.
+CriticLoss = Callable[
+    ["ContrastiveRL", GoalReplayBufferSamples, th.Tensor, th.Tensor, th.Tensor],
+    tuple[th.Tensor, th.Tensor | None, dict[str, th.Tensor]],
+]
+
+
+class CriticObjective(NamedTuple):
+    """
+    :param loss: The loss (``CriticLoss``)
+    :param td: Whether it bootstraps from the next state: the batch carries next observations, and the critic a
+        Polyak target and twin critics by default
+    :param next_state_fraction: Share of the batch's positives that are next states (the rest geometric futures),
+        given the discount
+    """
+
+    loss: CriticLoss
+    td: bool = False
+    next_state_fraction: Callable[[float], float] = lambda gamma: 0.0
+
+
+def _nce(model: "ContrastiveRL", data: GoalReplayBufferSamples, phi: th.Tensor, psi: th.Tensor, random_goals: th.Tensor):
+    logits = model.critic.logits(phi, psi)
+    return nce_loss(logits), logits, {}
+
+
+def _infonce(direction: str) -> CriticLoss:
+    def loss(model: "ContrastiveRL", data: GoalReplayBufferSamples, phi: th.Tensor, psi: th.Tensor, random_goals: th.Tensor):
+        logits = model.critic.logits(phi, psi)
+        return infonce_loss(logits, model.logsumexp_coef, direction), logits, {}
+
+    return loss
+
+
+def _c_learning(add_mc: bool) -> CriticLoss:
+    def loss(model: "ContrastiveRL", data: GoalReplayBufferSamples, phi: th.Tensor, psi: th.Tensor, random_goals: th.Tensor):
+        assert model.critic_target is not None
+        logits = model.critic.logits(phi, psi)
+        weights = c_learning_weights(model.critic_target.logits(*td_target(model, data, random_goals), pairwise=False))
+        rows = th.arange(logits.shape[-1], device=logits.device)
+        loss = c_learning_loss(
+            logits.diagonal(dim1=1, dim2=2), logits[:, rows, rows.roll(1)], weights, model.gamma, add_mc=add_mc
+        )
+        return loss, logits, {"c_learning_weight": weights.mean()}
+
+    return loss
+
+
+def _td_infonce(
+    model: "ContrastiveRL", data: GoalReplayBufferSamples, phi: th.Tensor, psi: th.Tensor, random_goals: th.Tensor
+):
+    """Its logits matrix is against the next states (diagonal: each row's own next state)."""
+    assert model.critic_target is not None and data.next_goals is not None
+    next_logits = model.critic.logits(phi, model.critic.psi({model.policy.goal_key: data.next_goals}))
+    random_logits = model.critic.logits(phi, psi.roll(1, dims=1))
+    target_logits = model.critic_target.logits(*td_target(model, data, random_goals)).min(dim=0).values
+    return td_infonce_loss(next_logits, random_logits, target_logits, model.gamma), next_logits, {}
+
+
+def _model_based(
+    model: "ContrastiveRL", data: GoalReplayBufferSamples, phi: th.Tensor, psi: th.Tensor, random_goals: th.Tensor
+):
+    # Maximum likelihood of each row's own future goal: a density needs no negatives (nor B x B logits).
+    return -model.critic.logits(phi, psi, pairwise=False).mean(), None, {}
+
+
+# Name -> objective, ContrastiveRL's ``loss``. nce+c_learning draws a (1 - gamma) / (2 - gamma) share of next-state
+# positives (appendix D), c_learning only those.
+CRITIC_LOSSES: dict[str, CriticObjective] = {
+    "nce": CriticObjective(_nce),
+    **{name: CriticObjective(_infonce(direction)) for name, direction in INFONCE_DIRECTIONS.items()},
+    "nce+c_learning": CriticObjective(
+        _c_learning(add_mc=True), td=True, next_state_fraction=lambda gamma: (1 - gamma) / (2 - gamma)
+    ),
+    "c_learning": CriticObjective(_c_learning(add_mc=False), td=True, next_state_fraction=lambda gamma: 1.0),
+    "td_infonce": CriticObjective(_td_infonce, td=True),
+    "model_based": CriticObjective(_model_based),
+}
