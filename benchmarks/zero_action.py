@@ -28,7 +28,9 @@ import numpy as np
 from stable_baselines3.common.env_util import make_vec_env
 
 import sb3_contrastive
-from benchmarks.suite import RESULTS, SUITES, Suite, floor_file, suite_jobs
+from benchmarks.suite import RESULTS, suite_jobs
+from benchmarks.suite_report import floor_file
+from benchmarks.suites import SUITES, Suite
 
 gym.register_envs(gymnasium_robotics)
 gym.register_envs(sb3_contrastive)  # the package's own ids too

@@ -14,23 +14,12 @@ from gymnasium.wrappers import TimeLimit
 from stable_baselines3 import HerReplayBuffer
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
+from benchmarks.agents import AGENTS
 from benchmarks.diagnose import SUCCESS_KEY, buffer_episodes, critic_metrics, diagnose, object_metrics
 from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, evaluate_strings, load_hyperparams, make_action_noise
-from benchmarks.suite import (
-    AGENTS,
-    MILESTONE_CURVES,
-    RESULTS,
-    SUITES,
-    Job,
-    Suite,
-    Task,
-    final_distances,
-    floor_curve,
-    launch,
-    plot_seeds,
-    suite_jobs,
-    write_report,
-)
+from benchmarks.suite import RESULTS, Job, launch, suite_jobs
+from benchmarks.suite_report import MILESTONE_CURVES, final_distances, floor_curve, plot_seeds, write_report
+from benchmarks.suites import SUITES, Suite, Task
 from benchmarks.train_eval import make_envs, parse_overrides, run_settings, train_eval
 from benchmarks.zero_action import suite_floors, zero_action_success
 from sb3_contrastive import ContrastiveRL

@@ -72,7 +72,8 @@ def check_options(settings: Settings, policy_kwargs: Settings, observation_space
     ]
     goal = None if observation_space is None else observation_space[policy_kwargs.get("goal_key", "desired_goal")]  # type: ignore[index]
     # The density of vector goals sizes its output from the goal; the image density's latent is repr_dim.
-    if settings["loss"] == "model_based" and "repr_dim" in policy_kwargs and goal is not None and not is_image_space(goal):
+    vector_density = settings["loss"] == "model_based" and goal is not None and not is_image_space(goal)
+    if vector_density and policy_kwargs.get("repr_dim", 64) != 64:  # the policy's default
         unused.append(("repr_dim", "loss='model_based' on vector goals sizes phi from density_components and the goal"))
     if CRITIC_LOSSES[settings["loss"]].td and policy_kwargs.get("target_critic", True) is not True:
         unused.append(("target_critic=False", f"loss={settings['loss']!r} bootstraps from a target critic"))
