@@ -3,6 +3,7 @@ Speed and memory of ContrastiveRL against SB3's SAC + HerReplayBuffer, measured 
 
     python -m benchmarks.speed [--steps 4000] [--compile] [--out benchmarks/results/speed.json]
     python -m benchmarks.speed --costs [--out benchmarks/results/update_costs.json]
+    python -m benchmarks.speed --loops [--steps 4000] [--out benchmarks/results/loops.json]
 
 Both agents use the same env (FetchReach-v4), batch (256), networks ([256, 256]) and train/gradient
 frequency (16 env steps, then 16 gradient steps). Reported: env steps/s of the whole ``learn`` loop,
@@ -16,10 +17,16 @@ plain one.
 for ``precision="bfloat16"``). On a state task (FetchReach-v4) and on the image maze with the actor on CNNs of its
 own and on the critic's, both also in bfloat16 mixed precision, and for scale SAC + HER's step on the image maze
 with its benchmark entry (SB3's defaults: a CNN per image key in the actor, the critic and the target critic).
+
+``--loops`` times the FetchPush entry's ``learn`` (its yaml settings) in each collection loop of ``LOOPS``, side by
+side in one run, alternated in rounds: SB3's loop with the envs in this process (the entry as it was), the envs in
+worker processes, and the envs stepping while the gradient steps run (``step_envs_while_training``), at one and two
+torch threads.
 """
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -35,6 +42,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from torch.utils.flop_counter import FlopCounterMode
 
 from benchmarks.hyperparams import ENV_KEYS, load_hyperparams
+from benchmarks.train_eval import make_envs, run_settings
 from sb3_contrastive import ContrastiveRL
 
 gym.register_envs(gymnasium_robotics)
@@ -153,13 +161,70 @@ def update_costs() -> dict[str, dict[str, float]]:
     return {name: gradient_step_cost(model, rates[getattr(model, "precision", "float32")]) for name, model in models.items()}
 
 
+# Name -> (vec_env_class, step_envs_while_training, torch threads of the learner).
+LOOPS: dict[str, tuple[str, bool, int]] = {
+    "SB3 loop, envs in this process": ("dummy", False, 1),
+    "SB3 loop, envs in workers": ("subproc", False, 1),
+    "envs step while training, 1 thread": ("subproc", True, 1),
+    "envs step while training, 2 threads": ("subproc", True, 2),
+}
+
+
+def collection_loops(
+    env_id: str = "FetchPush-v4", steps: int = 4_000, rounds: int = 2, warm_up: int = 1_000, overrides: dict | None = None
+) -> dict[str, dict[str, float]]:
+    """
+    :param env_id: An env with a ContrastiveRL yaml entry
+    :param steps: Timed env steps of each loop, after its warm-up (``learning_starts`` and ``warm_up`` more)
+    :param rounds: Rounds the timed steps are split into, the loops alternating, so that a slower phase of the
+        machine hits them alike
+    :param warm_up: Env steps of training before the timed ones
+    :param overrides: Hyperparameters replacing the entry's (``train_eval.run_settings``)
+    :return: Each loop's env steps per second of ``learn``, and its ratio to the first loop's
+    """
+    _, hyperparams, env_settings = run_settings(env_id, overrides=overrides)
+    models = {}
+    for name, (vec_env_class, overlap, _) in LOOPS.items():
+        env_kwargs = {"normalize": False, **env_settings, "vec_env_class": vec_env_class}
+        env, _ = make_envs(env_id, gamma=hyperparams.get("gamma", 0.99), seed=0, **env_kwargs)
+        settings = {**hyperparams, "buffer_size": 200_000, "step_envs_while_training": overlap}
+        models[name] = ContrastiveRL("MultiInputPolicy", env, seed=0, device="cpu", **settings)
+    threads = th.get_num_threads()
+    seconds = dict.fromkeys(models, 0.0)
+    for name, model in models.items():
+        th.set_num_threads(LOOPS[name][2])
+        model.learn(model.learning_starts + warm_up)
+    for _ in range(rounds):
+        for name, model in models.items():
+            th.set_num_threads(LOOPS[name][2])
+            start = time.perf_counter()
+            model.learn(steps // rounds, reset_num_timesteps=False)
+            seconds[name] += time.perf_counter() - start
+    th.set_num_threads(threads)
+    first = next(iter(models))
+    rates = {name: rounds * (steps // rounds) / seconds[name] for name in models}
+    for model in models.values():
+        assert model.env is not None
+        model.env.close()
+    return {name: {"env_steps_per_s": rate, "ratio": rate / rates[first]} for name, rate in rates.items()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=4_000, help="timed env steps of the learn loop, after warm-up")
     parser.add_argument("--compile", action="store_true", help="also time ContrastiveRL with torch.compile")
     parser.add_argument("--costs", action="store_true", help="only FLOPs and ms of one gradient step, against their floor")
+    parser.add_argument("--loops", action="store_true", help="only the FetchPush entry's learn in each collection loop")
     parser.add_argument("--out", type=Path, default=None, help="default: benchmarks/results/speed.json (update_costs.json)")
     args = parser.parse_args()
+    if args.loops:
+        loops = {**collection_loops(steps=args.steps), "machine": {"platform": platform.platform(), "cpus": os.cpu_count()}}
+        out = args.out or Path("benchmarks/results/loops.json")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(loops, indent=2))
+        for name, row in loops.items():
+            print(name, {key: round(value, 2) if isinstance(value, float) else value for key, value in row.items()})
+        return
     if args.costs:
         costs = {**update_costs(), "machine": {"platform": platform.platform(), "threads": th.get_num_threads()}}
         out = args.out or Path("benchmarks/results/update_costs.json")

@@ -305,6 +305,16 @@ def test_gpu_check_measures_every_figure_on_cpu():
 
 
 @pytest.mark.slow
+def test_speed_times_each_collection_loop_on_the_same_entry():
+    from benchmarks.speed import LOOPS, collection_loops
+
+    small = {"learning_starts": 100, "batch_size": 32}
+    loops = collection_loops("sb3_contrastive/PointReach-v0", steps=100, rounds=2, warm_up=50, overrides=small)
+    assert list(loops) == list(LOOPS) and all(row["env_steps_per_s"] > 0 for row in loops.values())
+    assert next(iter(loops.values()))["ratio"] == 1.0
+
+
+@pytest.mark.slow
 def test_train_eval_vectorises_wraps_merges_policy_kwargs_and_keeps_its_wall_clock_budget(tmp_path):
     overrides = {
         "n_envs": 2, "vec_env_class": "subproc", "env_wrapper": "sb3_contrastive.envs.state_goals.FetchStateGoal",

@@ -2,9 +2,10 @@
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from gymnasium import spaces
 from scipy import stats
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from sb3_contrastive import ContrastiveRL
 from tests.conftest import FAST
@@ -98,3 +99,34 @@ def test_three_envs_through_sb3s_collection_loop():
     observed = np.bincount(offsets, minlength=16)
     assert stats.chisquare(observed[1:], expected[1:]).pvalue > 1e-3
     assert stats.chisquare(observed[1:], uniform[1:]).pvalue < 1e-12, "the same counts reject uniform future goals"
+
+
+@pytest.mark.parametrize("vec_env_class", [DummyVecEnv, SubprocVecEnv])
+def test_envs_step_while_the_algorithm_trains_and_every_episode_stays_whole(vec_env_class, tmp_path):
+    vec_env = vec_env_class([lambda uid=uid: TaggedEnv(uid, end_prob=0.1) for uid in range(2)])
+    settings = {**FAST, "learning_starts": 40, "train_freq": 4, "gradient_steps": 1}
+    model = ContrastiveRL("MultiInputPolicy", vec_env, **settings, step_envs_while_training=True, seed=0)
+    in_flight, train = [], model.train
+
+    def train_and_look(gradient_steps: int, batch_size: int) -> None:
+        # A step was sent before this training phase, and (in worker processes) is being stepped during it.
+        in_flight.append(model._step_in_flight is not None and getattr(vec_env, "waiting", True))
+        train(gradient_steps, batch_size)
+
+    model.train = train_and_look
+    model.learn(200, progress_bar=True)
+    model.learn(104, reset_num_timesteps=False)
+    assert model.num_timesteps == 304 and model._step_in_flight is None
+    # Every training phase but each learn's last ran while a step was in flight.
+    assert len(in_flight) == (304 - 40) // 8 and sum(in_flight) == len(in_flight) - 2
+    np.random.seed(0)
+    batch = model.replay_buffer.sample(5_000)
+    start, goal = batch.observations["observation"].numpy().astype(int), batch.goals.numpy().astype(int)
+    # Each goal a later state of the same env's same episode: no step was lost, doubled or stored in another episode.
+    np.testing.assert_array_equal(start[:, :2], goal[:, :2])
+    assert (goal[:, 2] > start[:, 2]).all()
+    # The option is saved, the env wrapper that sends the steps is not.
+    del model.train
+    model.save(tmp_path / "model")
+    assert ContrastiveRL.load(tmp_path / "model", env=vec_env).step_envs_while_training
+    vec_env.close()

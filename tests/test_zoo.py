@@ -63,7 +63,8 @@ def test_yaml_strings_naming_our_classes_resolve(tmp_path):
                     "n_timesteps": 150,
                     "policy": "MultiInputPolicy",
                     "replay_buffer_class": "sb3_contrastive.EpisodicGoalBuffer",
-                    "policy_kwargs": "dict(net_arch=[16], features_extractor_class=sb3_contrastive.crl.policies.CombinedExtractor)",
+                    "policy_kwargs": "dict(net_arch=[16], "
+                    "features_extractor_class=sb3_contrastive.crl.policies.CombinedExtractor)",
                 }
             }
         )

@@ -8,13 +8,17 @@ from typing import Any, TypeVar
 import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import maybe_make_env
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.save_util import load_from_pkl
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
 from stable_baselines3.common.utils import configure_logger
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 from sb3_contrastive.common.augmentations import random_shift
 from sb3_contrastive.common.buffers import EpisodicGoalBuffer, GoalReplayBufferSamples
@@ -25,6 +29,38 @@ from sb3_contrastive.common.random_state import get_random_state
 from sb3_contrastive.common.spaces import check_goal_env_spaces
 
 SelfGoalOffPolicyAlgorithm = TypeVar("SelfGoalOffPolicyAlgorithm", bound="GoalOffPolicyAlgorithm")
+
+
+class StepInFlight(VecEnvWrapper):
+    """
+    An env whose next step can be sent ahead (``send``): the next ``step`` then only collects it (its actions must be
+    the ones sent); other steps go through as usual. Built while no step is in flight (``VecEnv`` reads the envs'
+    attributes when it is made).
+
+    :param venv: The env
+    """
+
+    def __init__(self, venv: VecEnv):
+        super().__init__(venv)
+        self.sent: np.ndarray | None = None
+
+    def send(self, actions: np.ndarray) -> None:
+        """:param actions: The actions of the next step, sent now"""
+        self.venv.step_async(actions)
+        self.sent = actions
+
+    def step_async(self, actions: np.ndarray) -> None:
+        if self.sent is None:
+            self.venv.step_async(actions)
+            return
+        assert np.array_equal(actions, self.sent), "the step in flight was sent with other actions"
+        self.sent = None
+
+    def step_wait(self) -> VecEnvStepReturn:
+        return self.venv.step_wait()
+
+    def reset(self) -> VecEnvObs:
+        return self.venv.reset()
 
 
 class GoalOffPolicyAlgorithm(OffPolicyAlgorithm):
@@ -52,6 +88,10 @@ class GoalOffPolicyAlgorithm(OffPolicyAlgorithm):
         to ``image_shift`` pixels, the border replicated (0: off)
     :param precision: Arithmetic of the gradient updates: ``"float32"``, or ``"bfloat16"`` mixed precision (the
         matmuls and convolutions in bfloat16, convolution weights channels-last; weights and losses in float32)
+    :param step_envs_while_training: If True, the first env step of each rollout is sent (``step_async``) before the
+        training phase and collected (``step_wait``) after it, its actions chosen by the policy before those updates,
+        as in an actor-learner split: with envs in worker processes (``SubprocVecEnv``) physics and gradient steps
+        run at the same time. The updates per env step are unchanged. False (SB3's loop): step, then train
     :param replay_buffer_class: Replay buffer class (an ``EpisodicGoalBuffer`` subclass)
     :param replay_buffer_kwargs: Keyword arguments of the replay buffer
     :param policy_kwargs: Keyword arguments of the policy
@@ -80,6 +120,7 @@ class GoalOffPolicyAlgorithm(OffPolicyAlgorithm):
         double_actor_batch: bool,
         image_shift: int,
         precision: str = "float32",
+        step_envs_while_training: bool = False,
         replay_buffer_class: type[EpisodicGoalBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -125,6 +166,11 @@ class GoalOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.double_actor_batch = double_actor_batch
         self.image_shift = image_shift
         self.precision = precision
+        self.step_envs_while_training = step_envs_while_training
+        # The actions (for the env, for the buffer) of a step sent to the envs and not yet collected, and the wrapper
+        # of the training env that sent it.
+        self._step_in_flight: tuple[np.ndarray, np.ndarray] | None = None
+        self._sender: StepInFlight | None = None
         # The random generators' states when the model was saved; loading restores them, so that training
         # goes on as if it had not stopped.
         self.random_state: dict[str, Any] | None = None
@@ -181,6 +227,11 @@ class GoalOffPolicyAlgorithm(OffPolicyAlgorithm):
         tb_log_name: str = "run",
         progress_bar: bool = False,
     ) -> tuple[int, BaseCallback]:
+        if self._step_in_flight is not None and self.env is not None and (reset_num_timesteps or self._last_obs is None):
+            self.env.step_wait()  # a step left in flight by an interrupted learn: collected, then reset away
+            self._step_in_flight = None
+            if self._sender is not None:
+                self._sender.sent = None
         if self.replay_buffer is None:
             self._setup_replay_buffer()
         elif reset_num_timesteps or self._last_obs is None:
@@ -193,6 +244,48 @@ class GoalOffPolicyAlgorithm(OffPolicyAlgorithm):
                 f"{self.env.num_envs}: train with the same number of envs, or start a new buffer (model.replay_buffer = None)."
             )
         return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        train_freq: TrainFreq,
+        replay_buffer: ReplayBuffer,
+        action_noise: ActionNoise | None = None,
+        learning_starts: int = 0,
+        log_interval: int | None = None,
+    ) -> RolloutReturn:
+        """
+        SB3's ``collect_rollouts``; with ``step_envs_while_training``, its first step is the one sent at the end of
+        the rollout before, and at its end the next rollout's first step is sent before the training phase.
+        """
+        if self.step_envs_while_training and (self._sender is None or self._sender.venv is not env):
+            assert self._step_in_flight is None
+            self._sender = StepInFlight(env)
+        rollout = super().collect_rollouts(
+            self._sender if self.step_envs_while_training else env,
+            callback,
+            train_freq,
+            replay_buffer,
+            action_noise,
+            learning_starts,
+            log_interval,
+        )
+        if self._sender is not None and rollout.continue_training and self.num_timesteps < self._total_timesteps:
+            self._step_in_flight = super()._sample_action(learning_starts, action_noise, env.num_envs)
+            self._sender.send(self._step_in_flight[0])
+        return rollout
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if self._step_in_flight is not None:  # the actions of the step already sent
+            sent, self._step_in_flight = self._step_in_flight, None
+            return sent
+        return super()._sample_action(learning_starts, action_noise, n_envs)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_step_in_flight", "_sender"]
 
     def _actor_batch(self, n_rows: int, device: th.device) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """

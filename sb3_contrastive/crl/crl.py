@@ -94,6 +94,10 @@ class ContrastiveRL(GoalOffPolicyAlgorithm):
         bfloat16 matrix units (Intel AMX) image updates run about 1.6 times as fast
         (benchmarks/RESULTS.md, "Image updates"); on other CPUs measure first (``python -m benchmarks.speed
         --costs``). Collection runs in float32 either way
+    :param step_envs_while_training: If True, each rollout's first env step is sent before the training phase and
+        collected after it (its actions from the policy before those updates), so that envs in worker processes
+        (``SubprocVecEnv``) step while the gradient steps run; the updates per env step are unchanged. False: SB3's
+        loop, step then train
     :param replay_buffer_class: Replay buffer class (an ``EpisodicGoalBuffer`` subclass)
     :param replay_buffer_kwargs: Keyword arguments of the replay buffer
     :param policy_kwargs: Keyword arguments of the policy (``net_arch``, ``repr_dim``, ``n_critics``,
@@ -138,6 +142,7 @@ class ContrastiveRL(GoalOffPolicyAlgorithm):
         relabel_epsilon: float | None = None,
         image_shift: int = 0,
         precision: str = "float32",
+        step_envs_while_training: bool = False,
         replay_buffer_class: type[EpisodicGoalBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -162,6 +167,7 @@ class ContrastiveRL(GoalOffPolicyAlgorithm):
             double_actor_batch,
             image_shift,
             precision,
+            step_envs_while_training,
             replay_buffer_class=replay_buffer_class,
             replay_buffer_kwargs=replay_buffer_kwargs,
             policy_kwargs={**POLICY_DEFAULTS, **(policy_kwargs or {})},

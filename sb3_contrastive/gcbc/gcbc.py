@@ -40,6 +40,10 @@ class GCBC(GoalOffPolicyAlgorithm):
     :param double_actor_batch: Whether every row is cloned twice, under its own goal and another row's
     :param image_shift: DrQ's random shift of every image of a batch, in pixels (0: off)
     :param precision: ``"float32"`` or ``"bfloat16"`` mixed precision of the updates
+    :param step_envs_while_training: If True, each rollout's first env step is sent before the training phase and
+        collected after it (its actions from the policy before those updates), so that envs in worker processes
+        (``SubprocVecEnv``) step while the gradient steps run; the updates per env step are unchanged. False: SB3's
+        loop, step then train
     :param replay_buffer_class: Replay buffer class (an ``EpisodicGoalBuffer`` subclass)
     :param replay_buffer_kwargs: Keyword arguments of the replay buffer
     :param policy_kwargs: Keyword arguments of the policy; ``POLICY_DEFAULTS`` fills those it does not set
@@ -72,6 +76,7 @@ class GCBC(GoalOffPolicyAlgorithm):
         double_actor_batch: bool = False,
         image_shift: int = 0,
         precision: str = "float32",
+        step_envs_while_training: bool = False,
         replay_buffer_class: type[EpisodicGoalBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -96,6 +101,7 @@ class GCBC(GoalOffPolicyAlgorithm):
             double_actor_batch,
             image_shift,
             precision,
+            step_envs_while_training,
             replay_buffer_class=replay_buffer_class,
             replay_buffer_kwargs=replay_buffer_kwargs,
             policy_kwargs={**POLICY_DEFAULTS, **(policy_kwargs or {})},
