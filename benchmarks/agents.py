@@ -221,6 +221,21 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     # STABLE_CRL's choices one at a time on the entry, first its layer norm (after every hidden layer of every tower):
     # STABLE_CRL as a whole stays at the FetchPush floor, and its choices were never measured apart on push.
     "contrastive_rl_layer_norm": ("contrastive_rl", {"policy_kwargs": {"layer_norm": True}}),
+    # Push and hold (issue 44's ladder), each one change from the FetchPush entry. The goal: the env's own (the block's
+    # position alone), or the paper's whole-state goal without the gripper's position and its offset to the block
+    # (the paper's commands the gripper onto the block's target).
+    "contrastive_rl_block_goal": ("contrastive_rl", {"env_wrapper": None}),
+    "contrastive_rl_gripper_free_goal": (
+        "contrastive_rl",
+        {"env_wrapper": {"sb3_contrastive.envs.state_goals.FetchStateGoal": {"gripper": "free"}}},
+    ),
+    # Deeper towers of the 1000-layer networks' kind (residual blocks, layer norm, SiLU), at the depth these cores
+    # afford: 5 layers of 256 in 2 residual blocks of 2 cost 3.0x the entry's gradient step, 9 layers 5.9x (the
+    # entry's [256, 256] with layer norm 1.07x; measured side by side, one thread).
+    "contrastive_rl_residual_5x256": (
+        "contrastive_rl",
+        {"policy_kwargs": {"net_arch": [256] * 5, "residual_block_size": 2, "layer_norm": True, "activation_fn": nn.SiLU}},
+    ),
     # The data axis: the FetchPush entry's collection (64 env steps a rollout) over other numbers of envs and updates
     # per env step.
     **{

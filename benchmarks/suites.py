@@ -201,6 +201,22 @@ SUITES = {
     ),
     # SB3's HER agents as SB3's maintainers configure them (observations normalised, rewards not) beside the
     # entry, at the paper's budget on two seeds: SAC at its strongest CPU setting and rl-zoo's TQC scaled for a CPU.
+    # Push, and hold it there (issue 44): the FetchPush entry and one change at a time, at 250k env steps on two
+    # seeds; time at goal and final-step success first, any-step and the block's final distance beside them.
+    "push_hold": Suite(
+        tasks={
+            "FetchPush-v4": Task(250_000, 25_000, checkpoint_freq=25_000, milestones=(100_000, 150_000, 250_000)),
+        },
+        agents=[
+            "contrastive_rl",
+            "contrastive_rl_block_goal",
+            "contrastive_rl_gripper_free_goal",
+            "contrastive_rl_gamma_0_9",
+            "contrastive_rl_layer_norm",
+            "contrastive_rl_residual_5x256",
+        ],
+        seeds=[0, 1],
+    ),
     "her_baselines": Suite(
         tasks={"FetchPush-v4": PAPER_BUDGET},
         agents=["contrastive_rl", "sac_her_batch_1024_utd_1_8", "tqc_her_cpu"],

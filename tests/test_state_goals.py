@@ -36,6 +36,24 @@ def test_fetch_object_tasks_goal_is_the_whole_state_and_the_target_twice(env_id)
         assert info.get("is_success") == plain_info.get("is_success")
 
 
+def test_fetch_gripper_free_goal_leaves_out_where_the_gripper_is():
+    plain, wrapped = gym.make("FetchPush-v4"), FetchStateGoal(gym.make("FetchPush-v4"), gripper="free")
+    # Not the gripper's xyz (0:3), nor the block's offset from it (6:9).
+    kept = [*range(3, 6), *range(9, 25)]
+    assert wrapped.observation_space["achieved_goal"].shape == (19,) and wrapped.success_slot == slice(0, 3)
+    for (obs, info), (plain_obs, plain_info) in zip(rollout(wrapped, 20), rollout(plain, 20), strict=True):
+        np.testing.assert_array_equal(obs["achieved_goal"], plain_obs["observation"][kept])
+        np.testing.assert_array_equal(obs["desired_goal"], np.concatenate([plain_obs["desired_goal"], np.zeros(16)]))
+        assert info.get("is_success") == plain_info.get("is_success")
+    # The reward is still the env's on the block.
+    achieved, desired = obs["achieved_goal"], obs["desired_goal"]
+    assert wrapped.compute_reward(achieved, desired, None) == plain.unwrapped.compute_reward(
+        plain_obs["achieved_goal"], plain_obs["desired_goal"], None
+    )
+    with pytest.raises(ValueError, match="Unknown gripper goal 'behind'"):
+        FetchStateGoal(gym.make("FetchPush-v4"), gripper="behind")
+
+
 def test_fetch_reach_goal_stays_the_gripper():
     obs, _ = FetchStateGoal(gym.make("FetchReach-v4")).reset(seed=0)
     plain, _ = gym.make("FetchReach-v4").reset(seed=0)

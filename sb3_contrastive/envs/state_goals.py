@@ -20,6 +20,9 @@ from sb3_contrastive.envs.mujoco_images import sparse_reward
 # Layout of gymnasium-robotics' Fetch observations: gripper xyz first; with an object, the object's xyz next.
 FETCH_GRIPPER = slice(0, 3)
 FETCH_OBJECT = slice(3, 6)
+FETCH_OBJECT_OFFSET = slice(6, 9)  # the object's position minus the gripper's
+# What FetchStateGoal's commanded goal says of the gripper on the object tasks.
+FETCH_GRIPPER_GOALS = ("target", "free")
 FETCH_REACH_DIM = 10  # FetchReach has no object: its goal is the gripper slice, already the env's own
 
 
@@ -37,7 +40,7 @@ def goal_env_space(env: gym.Env, wrapper: str) -> spaces.Dict:
 
 class StateGoalWrapper(gym.ObservationWrapper):
     """
-    Replace a goal env's goals by slices of its state: ``achieved_goal = observation[goal_slice]`` and
+    Replace a goal env's goals by parts of its state: ``achieved_goal = observation[goal_slice]`` and
     ``desired_goal`` the same layout with the env's target written into each of ``target_slots``
     (positions within the goal vector), ``fill`` values at other positions and zeros elsewhere.
 
@@ -46,7 +49,7 @@ class StateGoalWrapper(gym.ObservationWrapper):
     the env would score its object.
 
     :param env: A goal env with ``observation``, ``achieved_goal`` and ``desired_goal`` vectors
-    :param goal_slice: Part of ``observation`` that is the goal
+    :param goal_slice: Part of ``observation`` that is the goal: a slice, or the indices of its entries, in order
     :param target_slots: Positions within the goal that the target fills (each as long as the env's goal)
     :param success_slot: Position within the goal whose distance to the target decides success
     :param distance_threshold: Success radius (default: the env's ``distance_threshold``)
@@ -56,7 +59,7 @@ class StateGoalWrapper(gym.ObservationWrapper):
     def __init__(
         self,
         env: gym.Env,
-        goal_slice: slice,
+        goal_slice: slice | Sequence[int],
         target_slots: Sequence[slice],
         success_slot: slice,
         distance_threshold: float | None = None,
@@ -65,7 +68,9 @@ class StateGoalWrapper(gym.ObservationWrapper):
         super().__init__(env)
         space = goal_env_space(env, type(self).__name__)
         state_space = space["observation"]
-        goal_dim = len(range(*goal_slice.indices(state_space.shape[0])))
+        if not isinstance(goal_slice, slice):
+            goal_slice = np.asarray(goal_slice, dtype=np.int64)
+        goal_dim = len(np.arange(state_space.shape[0])[goal_slice])
         target_dim = space["desired_goal"].shape[0]
         for slot in [*target_slots, success_slot]:
             if len(range(*slot.indices(goal_dim))) != target_dim:
@@ -112,18 +117,28 @@ class FetchStateGoal(StateGoalWrapper):
     The paper's goals on gymnasium-robotics' Fetch tasks (its ``fetch_envs.py``): with an object (push,
     slide, pick and place) the goal is the whole state and the commanded goal holds the target at the
     gripper's and at the object's slots; on reach the goal stays the gripper's xyz.
-
     ``python -m sb3_contrastive.zoo train --env FetchPush-v4`` uses it through the yaml's ``env_wrapper``.
 
     :param env: ``gym.make("FetchPush-v4")`` or another Fetch task
+    :param gripper: With an object: ``"target"`` (the paper's: the commanded goal puts the gripper at the target and,
+        with zeros in the gripper-to-object offset, on the object) or ``"free"`` (the goal leaves out the gripper's
+        position and its offset to the object, so that nothing commands where the gripper ends)
     """
 
-    def __init__(self, env: gym.Env):
+    def __init__(self, env: gym.Env, gripper: str = "target"):
+        if gripper not in FETCH_GRIPPER_GOALS:
+            raise ValueError(f"Unknown gripper goal {gripper!r}: choose one of {FETCH_GRIPPER_GOALS}.")
         state_dim = env.observation_space["observation"].shape[0]  # type: ignore[index]
         if state_dim == FETCH_REACH_DIM:
             super().__init__(env, FETCH_GRIPPER, [FETCH_GRIPPER], FETCH_GRIPPER)
-        else:
+        elif gripper == "target":
             super().__init__(env, slice(0, state_dim), [FETCH_GRIPPER, FETCH_OBJECT], FETCH_OBJECT)
+        else:
+            gripper_entries = {*range(state_dim)[FETCH_GRIPPER], *range(state_dim)[FETCH_OBJECT_OFFSET]}
+            kept = [index for index in range(state_dim) if index not in gripper_entries]
+            object_slot = slice(kept.index(FETCH_OBJECT.start), kept.index(FETCH_OBJECT.start) + 3)
+            super().__init__(env, kept, [object_slot], object_slot)
+        self.gripper = gripper
 
 
 class AtRestGoal(gym.ObservationWrapper):
