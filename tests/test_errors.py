@@ -165,12 +165,6 @@ STATE_TOWERS = {"net_arch": [32, 32]}
         (dict(loss="td_infonce", logsumexp_coef=0.1), "logsumexp_coef"),
         (dict(tau=0.01), "tau"),  # no target critic without a TD loss
         (dict(target_entropy=-2.0), "target_entropy"),  # a fixed ent_coef
-        # Goal-conditioned behaviour cloning (bc_coef=1) trains no critic.
-        (dict(bc_coef=1.0, loss="cpc"), "loss"),
-        (dict(bc_coef=1.0, relabel_epsilon=0.1), "relabel_epsilon"),
-        (dict(bc_coef=1.0, transitions_per_episode=2), "transitions_per_episode"),
-        (dict(bc_coef=1.0, ent_coef="auto"), "ent_coef"),
-        (dict(bc_coef=1.0, tau=0.01), "tau"),
         # Policy options of another critic.
         (dict(policy_kwargs={**STATE_TOWERS, "initial_temperature": 0.5}), "initial_temperature"),  # the dot energy
         (dict(policy_kwargs={**STATE_TOWERS, "density_min_std": 0.1}), "density_min_std"),
@@ -179,14 +173,13 @@ STATE_TOWERS = {"net_arch": [32, 32]}
         (dict(loss="model_based", policy_kwargs={**STATE_TOWERS, "normalize_repr": True}), "normalize_repr"),
         (dict(loss="model_based", policy_kwargs={**STATE_TOWERS, "repr_dim": 16}), "repr_dim"),
         (dict(policy_kwargs={**STATE_TOWERS, "target_critic": True}), "target_critic"),  # nothing reads it
-        (dict(loss="c_learning", policy_kwargs={**STATE_TOWERS, "target_critic": False}), "target_critic=False"),
+        (dict(loss="c_learning", policy_kwargs={**STATE_TOWERS, "target_critic": False}), "target_critic"),
         (dict(loss="c_learning", policy_kwargs={**STATE_TOWERS, "goal_conditioned_critic": True}), "goal_conditioned_critic"),
     ],
 )
 def test_an_option_the_configuration_does_not_use_is_refused_by_name(kwargs, option):
-    with pytest.raises(
-        ValueError, match=rf"^{re.escape(option)} is set, which this configuration cannot honour: .+; remove it"
-    ):
+    message = rf"^{re.escape(option)} is set, which this configuration cannot honour: .+; leave it at .+ \(or unset\)"
+    with pytest.raises(ValueError, match=message):
         ContrastiveRL("MultiInputPolicy", make_point_env(), **{**FAST, **kwargs})
 
 

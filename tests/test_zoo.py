@@ -8,6 +8,9 @@ import optuna
 import pytest
 import yaml
 
+from benchmarks.hyperparams import load_hyperparams
+from sb3_contrastive.crl import CRITIC_LOSSES
+
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "zoo_hyperparams" / "contrastive_rl.yml"
 OFFLINE_CONF = ROOT / "zoo_hyperparams" / "contrastive_rl_offline.yml"
@@ -88,7 +91,12 @@ def test_yaml_strings_naming_our_classes_resolve(tmp_path):
 # (ContrastiveRL's entry with -params).
 OTHER_AGENTS = {
     "gcbc": ("gcbc", ROOT / "zoo_hyperparams" / "gcbc.yml", []),
-    "model_based": ("contrastive_rl", CONF, ["loss:'model_based'"]),
+    # The entry's InfoNCE penalty and its -L2 energy and 16-d representations are not the density's options.
+    "model_based": (
+        "contrastive_rl",
+        CONF,
+        ["loss:'model_based'", "logsumexp_coef:0.01", "policy_kwargs:dict(net_arch=[64, 64])"],
+    ),
 }
 
 
@@ -316,13 +324,17 @@ def test_every_offline_entry_trains_and_enjoy_evaluates_it(tmp_path, env_id):
     assert "net_arch=[1024, 1024], repr_dim=16" in table3["policy_kwargs"]
 
 
-def test_sampler_gives_constructor_arguments():
+@pytest.mark.parametrize("loss", list(CRITIC_LOSSES))
+def test_sampler_gives_constructor_arguments_on_top_of_an_entry_for_every_loss(loss):
     from sb3_contrastive import ContrastiveRL
     from sb3_contrastive.zoo.samplers import sample_contrastive_rl_params
-    from tests.conftest import make_point_env
 
-    trial = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0)).ask()
+    fixed = {"learning_rate": 1e-3, "one_minus_gamma": 0.05, "batch_size_pow": 6, "net_arch": "small", "loss": loss}
+    trial = optuna.trial.FixedTrial({**fixed, "random_goal_fraction": 0.5, "repr_dim_pow": 4})
     params = sample_contrastive_rl_params(trial, n_actions=2, n_envs=1, additional_args={})
-    assert 0.9 <= params["gamma"] < 1 and params["batch_size"] in (64, 128, 256, 512, 1024)
-    model = ContrastiveRL("MultiInputPolicy", make_point_env(), **params)
-    assert model.policy.repr_dim == params["policy_kwargs"]["repr_dim"]
+    assert params["gamma"] == pytest.approx(0.95) and params["batch_size"] == 64 and params["loss"] == loss
+    # As rl_zoo3 applies a trial: over the PointReach entry (its InfoNCE's logsumexp penalty, -L2 energy, alpha).
+    _, entry = load_hyperparams("sb3_contrastive/PointReach-v0")
+    model = ContrastiveRL("MultiInputPolicy", "sb3_contrastive/PointReach-v0", **{**entry, **params, "buffer_size": 1_000})
+    assert model.loss == loss and model.policy.net_arch == [64, 64]
+    assert model.policy.repr_dim == (64 if loss == "model_based" else 16)

@@ -27,6 +27,7 @@ ALGORITHM_OPTIONS: list[tuple[str, Any, Callable[[Settings], bool], str]] = [
         "only a learned ent_coef ('auto') has a target",
     ),
 ]
+REPR_DIM = 64  # ContrastivePolicy's repr_dim
 # The policy's (ContrastivePolicy's defaults as the unset values).
 POLICY_OPTIONS: list[tuple[str, Any, Callable[[Settings, Settings], bool], str]] = [
     ("initial_temperature", 0.1, lambda s, p: p.get("energy") == "cosine", "only the 'cosine' energy has a temperature"),
@@ -64,20 +65,26 @@ def check_options(settings: Settings, policy_kwargs: Settings, observation_space
     """
     if settings["loss"] not in CRITIC_LOSSES:
         raise ValueError(f"Unknown critic loss {settings['loss']!r}: choose one of {tuple(CRITIC_LOSSES)}.")
-    unused = [(name, why) for name, unset, used, why in ALGORITHM_OPTIONS if settings[name] != unset and not used(settings)]
+    # (option, the value to leave it at, what uses it)
+    unused = [
+        (name, unset, why) for name, unset, used, why in ALGORITHM_OPTIONS if settings[name] != unset and not used(settings)
+    ]
     unused += [
-        (name, why)
+        (name, unset, why)
         for name, unset, used, why in POLICY_OPTIONS
         if policy_kwargs.get(name, unset) != unset and not used(settings, policy_kwargs)
     ]
     goal = None if observation_space is None else observation_space[policy_kwargs.get("goal_key", "desired_goal")]  # type: ignore[index]
     # The density of vector goals sizes its output from the goal; the image density's latent is repr_dim.
     vector_density = settings["loss"] == "model_based" and goal is not None and not is_image_space(goal)
-    if vector_density and policy_kwargs.get("repr_dim", 64) != 64:  # the policy's default
-        unused.append(("repr_dim", "loss='model_based' on vector goals sizes phi from density_components and the goal"))
+    if vector_density and policy_kwargs.get("repr_dim", REPR_DIM) != REPR_DIM:
+        unused.append(
+            ("repr_dim", REPR_DIM, "loss='model_based' on vector goals sizes phi from density_components and the goal")
+        )
     if CRITIC_LOSSES[settings["loss"]].td and policy_kwargs.get("target_critic", True) is not True:
-        unused.append(("target_critic=False", f"loss={settings['loss']!r} bootstraps from a target critic"))
-    for name, why in unused[:1]:
+        unused.append(("target_critic", True, f"loss={settings['loss']!r} bootstraps from a target critic"))
+    for name, value, why in unused[:1]:
         raise ValueError(
-            f"{name} is set, which this configuration cannot honour: {why}; remove it or change the configuration."
+            f"{name} is set, which this configuration cannot honour: {why}; leave it at {value!r} (or unset) or change "
+            "the configuration."
         )
