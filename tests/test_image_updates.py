@@ -35,7 +35,7 @@ def test_actor_features_of_repeated_rows_are_those_of_each_row_alone():
     assert len(rows) == 32
     state_features = model.critic.state_features(states)
     goal_features = model.critic.goal_features({"desired_goal": data.goals})
-    reused = model._actor_features(states, data.goals, rows, goal_index, state_features, goal_features)
+    reused = model.policy.actor_features(states, data.goals, rows, goal_index, state_features, goal_features)
     actor_params = list(model.actor.parameters())
     weights = th.randn_like(reused)
     reused_grads = th.autograd.grad((reused * weights).sum(), actor_params, allow_unused=True)

@@ -44,7 +44,8 @@ def test_learns_point_reach(loss):
         learning_starts=1_000,
         batch_size=128,
         ent_coef="auto",
-        policy_kwargs=dict(net_arch=[64, 64], repr_dim=16),
+        # The density of vector goals sizes its own output: repr_dim is not its option.
+        policy_kwargs=dict(net_arch=[64, 64], **({} if loss == "model_based" else {"repr_dim": 16})),
         seed=0,
         device="cpu",
     )

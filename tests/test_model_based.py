@@ -47,7 +47,8 @@ def test_log_density_is_the_mixture_of_its_parameters():
 
 
 def test_model_based_zip_keeps_its_density_critic(tmp_path):
-    model = ContrastiveRL("MultiInputPolicy", make_point_env(), loss="model_based", seed=0, **FAST).learn(300)
+    settings = {**FAST, "policy_kwargs": {"net_arch": [32, 32]}}  # the density sizes its own output: no repr_dim
+    model = ContrastiveRL("MultiInputPolicy", make_point_env(), loss="model_based", seed=0, **settings).learn(300)
     assert isinstance(model.critic, FutureStateModel) and model.critic.n_components == DENSITY_COMPONENTS
     obs = {key: th.as_tensor(value)[None] for key, value in make_point_env().reset(seed=0)[0].items()}
     actions = th.zeros(1, 2)

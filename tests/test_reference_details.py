@@ -9,7 +9,7 @@ import torch as th
 from torch import nn
 
 from sb3_contrastive import ContrastiveRL
-from sb3_contrastive.crl.presets import POLICY_DEFAULTS
+from sb3_contrastive.common.policies import POLICY_DEFAULTS
 from tests.conftest import FAST, make_point_env
 from tests.test_save_load import observations
 

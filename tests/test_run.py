@@ -146,11 +146,11 @@ def actor_after_one_update(bc_coef: float, scramble_critic: bool) -> list[th.Ten
     return [parameter.detach().clone() for parameter in model.actor.parameters()]
 
 
-def test_bc_coef_one_is_pure_behaviour_cloning():
-    """With bc_coef = 1 the actor's update ignores the critic; below 1 it follows it."""
-    for bc_coef, ignores_critic in [(1.0, True), (0.5, False)]:
+def test_an_actor_with_behaviour_cloning_below_one_still_follows_the_critic():
+    """Below bc_coef = 1 the actor's update depends on the critic (cloning alone is GCBC, which has none)."""
+    for bc_coef in (0.0, 0.5):
         same = actor_after_one_update(bc_coef, False), actor_after_one_update(bc_coef, True)
-        assert all(th.equal(a, b) for a, b in zip(*same, strict=True)) == ignores_critic, bc_coef
+        assert not all(th.equal(a, b) for a, b in zip(*same, strict=True)), bc_coef
 
 
 @pytest.mark.parametrize("fraction", [0.0, 0.5, 1.0])
@@ -208,7 +208,7 @@ def test_filtered_relabeling_keeps_exactly_the_rows_within_epsilon():
             - model.actor.log_prob(model.policy.actor_input(states, data.observations["desired_goal"]), data.actions)
         ).abs()
     model.relabel_epsilon = float(gap.median())  # rows on both sides of epsilon
-    kept = model._filter_relabelled(data)
+    kept = model._filter_relabelled(data, model.relabel_epsilon)
     assert 0 < len(kept.actions) < 256
     assert th.equal(kept.goals, data.goals[gap <= model.relabel_epsilon])
     assert th.equal(kept.observations["observation"], data.observations["observation"][gap <= model.relabel_epsilon])

@@ -51,7 +51,7 @@ POLICY_OPTIONS: list[tuple[str, Any, Callable[[Settings, Settings], bool], str]]
         "goal_conditioned_critic",
         False,
         lambda s, p: s["loss"] == "td_infonce",
-        "only TD InfoNCE's phi reads the commanded goal",
+        "only TD InfoNCE's phi reads the commanded goal (loss='td_infonce')",
     ),
 ]
 
