@@ -209,6 +209,14 @@ def collection_loops(
     return {name: {"env_steps_per_s": rate, "ratio": rate / rates[first]} for name, rate in rates.items()}
 
 
+def write_results(results: dict[str, dict[str, Any]], out: Path, digits: int = 2) -> None:
+    """Write ``results`` to the JSON file ``out`` and print them, a row per line, floats rounded to ``digits``."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=2))
+    for name, row in results.items():
+        print(name, {key: round(value, digits) if isinstance(value, float) else value for key, value in row.items()})
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=4_000, help="timed env steps of the learn loop, after warm-up")
@@ -219,19 +227,11 @@ def main() -> None:
     args = parser.parse_args()
     if args.loops:
         loops = {**collection_loops(steps=args.steps), "machine": {"platform": platform.platform(), "cpus": os.cpu_count()}}
-        out = args.out or Path("benchmarks/results/loops.json")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(loops, indent=2))
-        for name, row in loops.items():
-            print(name, {key: round(value, 2) if isinstance(value, float) else value for key, value in row.items()})
+        write_results(loops, args.out or Path("benchmarks/results/loops.json"))
         return
     if args.costs:
         costs = {**update_costs(), "machine": {"platform": platform.platform(), "threads": th.get_num_threads()}}
-        out = args.out or Path("benchmarks/results/update_costs.json")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(costs, indent=2))
-        for name, row in costs.items():
-            print(name, {key: round(value, 2) if isinstance(value, float) else value for key, value in row.items()})
+        write_results(costs, args.out or Path("benchmarks/results/update_costs.json"))
         return
 
     agents = make_agents()
@@ -274,11 +274,7 @@ def main() -> None:
         }
     results["bare env"] = {"env_steps_per_s": steps_per_second(ENV_ID, 5_000)}
     results["machine"] = {"platform": platform.platform(), "cpus": th.get_num_threads(), "torch": th.__version__}  # type: ignore[dict-item]
-    out = args.out or Path("benchmarks/results/speed.json")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2))
-    for name, row in results.items():
-        print(name, {key: round(value, 3) if isinstance(value, float) else value for key, value in row.items()})
+    write_results(results, args.out or Path("benchmarks/results/speed.json"), digits=3)
 
 
 if __name__ == "__main__":
