@@ -231,7 +231,7 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     ),
     # Deeper towers of the 1000-layer networks' kind (residual blocks, layer norm, SiLU), at the depth these cores
     # afford: 5 layers of 256 in 2 residual blocks of 2 cost 3.0x the entry's gradient step, 9 layers 5.9x (the
-    # entry's [256, 256] with layer norm 1.07x; measured side by side, one thread).
+    # entry's [256, 256] with layer norm 1.07x; ratios measured side by side at one thread, beside other jobs).
     "contrastive_rl_residual_5x256": (
         "contrastive_rl",
         {"policy_kwargs": {"net_arch": [256] * 5, "residual_block_size": 2, "layer_norm": True, "activation_fn": nn.SiLU}},

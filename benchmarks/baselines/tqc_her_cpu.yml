@@ -1,6 +1,6 @@
 # tqc_her.yml (rl-baselines3-zoo's TQC + HER Fetch entries) scaled down to the learning compute of ContrastiveRL's
 # FetchPush entry on a 2-core CPU: ~10 ms of gradient steps per env step at one torch thread. Measured per update
-# (torch FlopCounterMode; one thread, Intel Xeon, nothing else running): rl-zoo's batch 2048 x [512, 512, 512],
+# (torch FlopCounterMode; one thread, AMD EPYC, nothing else running): rl-zoo's batch 2048 x [512, 512, 512],
 # 40.5 GFLOP, 784 ms; batch 512 x [256, 256, 256], 2.65 GFLOP, 77 ms; batch 256 x [256, 256, 256], 1.33 GFLOP,
 # 46 ms; batch 256 x [256, 256], 0.72 GFLOP, 33 ms (ContrastiveRL's entry: 0.67 GFLOP, 20 ms).
 # Scaled: the width (512 -> 256, 4x fewer FLOP per sample) and the batch (2048 -> 512), keeping rl-zoo's three
