@@ -467,7 +467,8 @@ def test_diagnose_scores_a_run_on_held_out_episodes_and_its_training_buffer(tmp_
     assert critic["training_buffer_checkpoint"].endswith(f"step_{summary['steps']}"), "the finished run's buffer"
 
 
-HER_ALGOS = [algo for algo in ALGORITHMS if algo != "contrastive_rl"]
+# SB3's HER agents: the algorithms whose entries are in benchmarks/baselines/.
+HER_ALGOS = [algo for algo, (_, path) in ALGORITHMS.items() if path.parent.name == "baselines"]
 
 
 @pytest.mark.parametrize("algo", HER_ALGOS)
