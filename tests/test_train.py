@@ -9,7 +9,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-import sb3_contrastive.crl.crl as crl_module
+import sb3_contrastive.crl.losses as losses_module
 from sb3_contrastive import ContrastiveRL
 from tests.conftest import FAST, make_point_env
 
@@ -125,7 +125,7 @@ def test_each_optimiser_moves_only_its_own_network(filled_model, kept):
 def test_the_actor_loss_sends_no_gradient_into_the_critic(filled_model, monkeypatch):
     """With the critic loss at 0 (and fresh Adam moments), a critic that moves could only be moved by the actor loss."""
     model = filled_model
-    monkeypatch.setattr(crl_module, "nce_loss", lambda logits: 0.0 * logits.sum())
+    monkeypatch.setattr(losses_module, "nce_loss", lambda logits: 0.0 * logits.sum())
     critic = parameters(model.critic)
     model.train(gradient_steps=1, batch_size=32)
     assert unchanged(critic, model.critic)
