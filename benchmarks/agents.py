@@ -11,8 +11,9 @@ from torch import nn
 from sb3_contrastive.crl import CRITIC_LOSSES, JAXGCRL, STABLE_CRL, TD_INFONCE, with_preset
 from sb3_contrastive.crl.losses import INFONCE_DIRECTIONS
 
-# The defaults before the paper code's details were measured (explicit, so that the ablations mean the same
-# whatever the shipped defaults are), and those details, each added alone, then all of them together.
+# Table 2's random actor goals with SAC's clamped std and PyTorch's initialisation, without the paper code's details
+# (explicit, so that the ablations mean the same whatever the shipped defaults are), and those details, each added
+# alone, then all of them together (benchmarks/experiments/ablations.md).
 PREVIOUS_DEFAULTS: dict[str, Any] = {
     "policy_kwargs": {"actor_std": "clamp", "weight_init": "torch"},
     "double_actor_batch": False,
@@ -34,8 +35,8 @@ ABLATION_AGENTS: dict[str, dict[str, Any]] = {
     **{f"contrastive_rl_{name}": with_preset(PREVIOUS_DEFAULTS, detail) for name, detail in REFERENCE_DETAILS.items()},
     "contrastive_rl_reference": with_preset(PREVIOUS_DEFAULTS, *REFERENCE_DETAILS.values()),
 }
-# JAXGCRL's choices undone one at a time: which of them keeps the policy at the goal (benchmarks/RESULTS.md, "reach
-# and stay").
+# JAXGCRL's choices undone one at a time: which of them keeps the policy at the goal
+# (benchmarks/experiments/reach_and_stay.md).
 JAXGCRL_ABLATIONS: dict[str, dict[str, Any]] = {
     "dot": {"policy_kwargs": {"energy": "dot"}},
     "relu": {"policy_kwargs": {"activation_fn": nn.ReLU}},
@@ -56,8 +57,8 @@ PAPER_NCE: dict[str, Any] = {
 }
 # F.3's actor-loss goals: the share of random goals (the rest, each row's own future goal).
 ACTOR_GOALS = {"future": 0.0, "mixture": 0.5, "random": 1.0}
-# SAC + HER's strongest measured FetchPush setting (issue probes: 0.30 / 0.10 / 0.02 at 300k steps): 8 envs and
-# 2 updates per 2 steps of each (1/8), rl-zoo's gamma 0.95 and lr 1e-3, on the yaml's [256, 256] and VecNormalize.
+# SAC + HER's strongest measured FetchPush setting (benchmarks/experiments/data_axis.md): 8 envs and 2 updates per
+# 2 steps of each (1/8), rl-zoo's gamma 0.95 and lr 1e-3, on the yaml's [256, 256] and VecNormalize.
 SAC_HER_8ENVS_UTD_1_8: dict[str, Any] = {
     "n_envs": 8,
     "train_freq": 2,
@@ -65,11 +66,12 @@ SAC_HER_8ENVS_UTD_1_8: dict[str, Any] = {
     "gamma": 0.95,
     "learning_rate": 1e-3,
 }
-# The paper's binary NCE with JaxGCRL's -L2 energy alone (the reach-and-stay fix measured on PointReach).
+# The paper's binary NCE with JaxGCRL's -L2 energy alone, which keeps PointReach's policy at the goal
+# (benchmarks/experiments/reach_and_stay.md).
 NCE_L2 = with_preset(PAPER_NCE, {"policy_kwargs": {"energy": "l2"}})
 # TD InfoNCE, a critic that bootstraps (it values the policy being learned, as SAC + HER's does), with the -L2 energy.
 TD_INFONCE_L2 = with_preset(PAPER_NCE, {"loss": "td_infonce", "policy_kwargs": {"energy": "l2"}})
-# Reach and stay, the issue's candidate causes beyond the critic's energy, each one change to a recipe: goals that
+# Reach and stay, candidate causes beyond the critic's energy, each one change to a recipe: goals that
 # command the target at rest (the env's declared velocities joined to the goal, zero in the commanded goal), and a
 # shorter horizon (gamma 0.9: ~10 steps of a 50-step episode instead of nearly all of it; 0.8 and 0.7, ~5 and ~3
 # steps, where 0.9 helped both -L2 recipes on ArmReach).
@@ -83,7 +85,7 @@ REACH_AND_STAY_RECIPES = {
     "contrastive_rl_jaxgcrl": JAXGCRL,
     "contrastive_rl_td_infonce_l2": TD_INFONCE_L2,
 }
-# JAXGCRL's choices undone one at a time, and the -L2 energy alone (PointReach's fix).
+# JAXGCRL's choices undone one at a time, and the -L2 energy alone (which keeps PointReach at the goal).
 REACH_AND_STAY_ABLATIONS = (*(f"contrastive_rl_jaxgcrl_{name}" for name in JAXGCRL_ABLATIONS), "contrastive_rl_nce_l2")
 # The -L2 NCE's best horizon on ArmReach (0.8) too, checked on the other reach tasks.
 REACH_AND_STAY_SHORT_HORIZON = (
@@ -142,8 +144,8 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     ),
     "sac_her": ("sac_her", {}),
     "td3_her": ("td3_her", {}),
-    # The baselines at the update-to-data ratio that did best in the hard-task issue's FetchPush probe:
-    # 8 updates per 64 env steps (1/8) instead of the yaml's 32 (1/2).
+    # The baselines at SAC + HER's best measured update-to-data ratio on FetchPush: 8 updates per 64 env steps (1/8)
+    # instead of the yaml's 32 (1/2) (benchmarks/experiments/fetch_push_60.md).
     "sac_her_utd_1_8": ("sac_her", {"gradient_steps": 8}),
     "td3_her_utd_1_8": ("td3_her", {"gradient_steps": 8}),
     # rl-zoo's tuned FetchPush settings (TQC's entry in its tqc.yml and her.yml: gamma 0.95, lr 1e-3, tau 0.05) on
@@ -162,14 +164,14 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     "tqc_her_cpu": ("tqc_her_cpu", {}),
     # The same on the sawyer tasks: HER samples once every env has ended an episode, and 8 of 150 steps take 1,200.
     "sac_her_8envs_utd_1_8_sawyer": ("sac_her", {**SAC_HER_8ENVS_UTD_1_8, "learning_starts": 8 * 150}),
-    # The later contrastive-RL recipes (sb3_contrastive.crl.JAXGCRL and STABLE_CRL; TD InfoNCE's loss is above, its
-    # recipe below).
+    # The contrastive-RL recipes that followed the paper (sb3_contrastive.crl.JAXGCRL and STABLE_CRL; TD InfoNCE's
+    # loss is above, its recipe below).
     "contrastive_rl_jaxgcrl": ("contrastive_rl", JAXGCRL),
     **{
         f"contrastive_rl_jaxgcrl_{name}": ("contrastive_rl", with_preset(JAXGCRL, change))
         for name, change in JAXGCRL_ABLATIONS.items()
     },
-    # The paper's binary NCE as the reach entries held it before they took JAXGCRL, with JaxGCRL's energy alone.
+    # The paper's binary NCE (the package defaults) with JaxGCRL's energy alone.
     "contrastive_rl_nce_l2": ("contrastive_rl", NCE_L2),
     "contrastive_rl_td_infonce_l2": ("contrastive_rl", TD_INFONCE_L2),
     **{
@@ -202,10 +204,10 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
             ("contrastive_rl_td_infonce_code", TD_INFONCE_AT_TASK_WIDTH),
         )
     },
-    # The critics that fail on push rank their training buffer's futures far above held-out ones', read at first as
-    # memorising (benchmarks/RESULTS.md, "The FetchPush rung"; later read as the pools of negatives): the shipped
-    # entry with decoupled weight decay on every weight of the actor and the critic (AdamW, through SB3's
-    # optimizer_class), as a regulariser. At the entry's learning rate of 3e-4,
+    # The critics that fail on push rank their training buffer's futures far above held-out ones' (a gap that
+    # benchmarks/experiments/ladder_fetch_push.md traces to the pools of negatives): the shipped entry with decoupled
+    # weight decay on every weight of the actor and the critic (AdamW, through SB3's optimizer_class), as a
+    # regulariser against memorising. At the entry's learning rate of 3e-4,
     # AdamW's default of 0.01 would shrink a weight by 3e-6 of itself per update: these are 10 and 100 times that.
     **{
         f"contrastive_rl_weight_decay_{str(decay).replace('.', '_')}": (
@@ -219,9 +221,9 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     # often than one that only tells episodes apart would (benchmarks.diagnose's episode chance).
     "contrastive_rl_16_per_episode": ("contrastive_rl", {"transitions_per_episode": 16}),
     # STABLE_CRL's choices one at a time on the entry, first its layer norm (after every hidden layer of every tower):
-    # STABLE_CRL as a whole stays at the FetchPush floor, and its choices were never measured apart on push.
+    # STABLE_CRL as a whole stays at the FetchPush floor, and this measures its choices apart on push.
     "contrastive_rl_layer_norm": ("contrastive_rl", {"policy_kwargs": {"layer_norm": True}}),
-    # Push and hold (issue 44's ladder), each one change from the FetchPush entry. The goal: the env's own (the block's
+    # Push and hold, each one change from the FetchPush entry. The goal: the env's own (the block's
     # position alone), or the paper's whole-state goal without the gripper's position and its offset to the block
     # (the paper's commands the gripper onto the block's target).
     "contrastive_rl_block_goal": ("contrastive_rl", {"env_wrapper": None}),

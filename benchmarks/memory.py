@@ -1,8 +1,8 @@
 """
 Replay-buffer memory, on the real envs:
 
-- bytes per stored transition at capacity of ContrastiveRL's buffer (its lean layout, and the plain layout it
-  replaced: every key at every row, in the env's dtype) and of SB3's ``HerReplayBuffer``, on the Fetch state
+- bytes per stored transition at capacity of ContrastiveRL's buffer (its lean layout, and the plain layout
+  without its savings: every key at every row, in the env's dtype) and of SB3's ``HerReplayBuffer``, on the Fetch state
   tasks and every registered image task;
 - ``sample(256)`` calls/s of both layouts on the same data, in alternating rounds;
 - the peak RSS of a process that fills a 1,000,000-transition buffer of 64x64x3 images (FetchPushImage frames).
@@ -33,7 +33,7 @@ from sb3_contrastive.envs import ENVS
 gym.register_envs(gymnasium_robotics)
 STATE_TASKS = ["FetchReach-v4", "FetchPush-v4"]
 IMAGE_TASKS = [env_id for env_id in ENVS if env_id.endswith("Image-v0")]
-# The buffer as it was before the lean layout.
+# The buffer without the lean layout's savings: every key at every row, in the env's dtype.
 PLAIN_LAYOUT = dict(float_dtype=None, achieved_goal_source=None, goal_per_episode=False)
 
 

@@ -102,7 +102,7 @@ SUITES = {
         agents=["contrastive_rl", "contrastive_rl_cpc", "sac_her", "td3_her"],
         seeds=[0, 1, 2, 3, 4],
     ),
-    # Every critic objective, same budget (benchmarks/RESULTS.md, "objectives").
+    # Every critic objective, same budget (benchmarks/experiments/objectives.md).
     "objectives": Suite(
         tasks={
             "FetchReach-v4": Task(20_000, 2_500),
@@ -112,14 +112,15 @@ SUITES = {
         agents=["contrastive_rl", *(f"contrastive_rl_{loss}" for loss in OTHER_CONTRASTIVE_LOSSES)],
         seeds=[0],
     ),
-    # The paper code's details, one at a time and together, on the fast rungs (benchmarks/RESULTS.md, "ablations").
+    # The paper code's details, one at a time and together, on the fast rungs (benchmarks/experiments/ablations.md).
     "ablations": Suite(
         tasks={
             "sb3_contrastive/PointReach-v0": Task(10_000, 1_000, eval_episodes=30),
             "FetchReach-v4": Task(
                 8_000, 1_000, eval_episodes=30, agents=(*ABLATION_AGENTS, "contrastive_rl", "sac_her", "td3_her")
             ),
-            # The mazes: the first defaults against the shipped ones (the baselines ran in the quick suite).
+            # The mazes: the defaults without the code's details against the shipped ones (the baselines' maze runs
+            # are the quick suite's).
             **{
                 env_id: Task(
                     15_000,
@@ -140,7 +141,7 @@ SUITES = {
         seeds=[0, 1, 2],
     ),
     # FetchPush at equal wall-clock (30 minutes a run, two runs side by side): the goal and the paper code's
-    # details (benchmarks/RESULTS.md, "FetchPush"), and the baselines, each with its yaml entry.
+    # details (benchmarks/experiments/fetch_push_goals.md), and the baselines, each with its yaml entry.
     "fetch_push": Suite(
         tasks={"FetchPush-v4": Task(2_000_000, 10_000, max_minutes=30)},
         agents=[
@@ -154,7 +155,7 @@ SUITES = {
         seeds=[0],
     ),
     # The paper's other hard state tasks at equal wall-clock (25 minutes a run, two runs side by side), each agent
-    # with its yaml entry (benchmarks/RESULTS.md, "Sawyer and ant").
+    # with its yaml entry (benchmarks/experiments/hard_tasks.md).
     "hard_tasks": Suite(
         tasks={
             "sb3_contrastive/SawyerPush-v0": Task(2_000_000, 10_000, max_minutes=25),
@@ -165,19 +166,19 @@ SUITES = {
             "sb3_contrastive/SawyerPushStateGoal-v0": Task(2_000_000, 10_000, max_minutes=30, agents=("contrastive_rl",)),
             "sb3_contrastive/SawyerBinStateGoal-v0": Task(2_000_000, 10_000, max_minutes=40, agents=("contrastive_rl",)),
         },
-        # The paper's other two agents (the model-based baseline and online GCBC) joined later, at the same budget.
+        # With the paper's other two agents (the model-based baseline and online GCBC), at the same budget.
         agents=["contrastive_rl", "sac_her", "td3_her", "model_based", "gcbc"],
         seeds=[0, 1],
     ),
-    # FetchPush at the issue's full budget (60 minutes a run, two side by side): ContrastiveRL's shipped entry
-    # against SAC + HER and TD3 + HER at their better update-to-data ratio (benchmarks/RESULTS.md, "FetchPush in
-    # 60 minutes"), and the paper's other two agents (the model-based baseline and online GCBC, run later).
+    # FetchPush at 60 minutes a run (two side by side): ContrastiveRL's shipped entry against SAC + HER and
+    # TD3 + HER at their better update-to-data ratio, and the paper's other two agents (the model-based baseline and
+    # online GCBC) (benchmarks/experiments/fetch_push_60.md).
     "fetch_push_60": Suite(
         tasks={"FetchPush-v4": Task(4_000_000, 10_000, max_minutes=60)},
         agents=["contrastive_rl", "sac_her_utd_1_8", "sac_her_zoo_push_utd_1_8", "td3_her_utd_1_8", "model_based", "gcbc"],
         seeds=[0, 1, 2],
     ),
-    # The paper's image maze against its state twin (benchmarks/RESULTS.md, "The image maze"): ContrastiveRL's image
+    # The paper's image maze against its state twin (benchmarks/experiments/image_maze.md): ContrastiveRL's image
     # entry and SAC + HER's, 140 minutes a run, two side by side, checkpointed for runs that span working periods
     # (sparsely: a checkpoint of SAC's 100k-transition image buffer is 7.4 GB, written inside the wall-clock budget).
     # Both at 16 updates per 64 env steps instead of Table 2's 64 (a CNN update is ~0.36 s here: 4x the env steps for
@@ -193,15 +194,13 @@ SUITES = {
         seeds=[0, 1],
     ),
     # The paper's budget, 1M env steps, over several working periods (each job checkpoints every evaluation and
-    # goes on with `train_eval --resume`; benchmarks/RESULTS.md, "FetchPush at 1M env steps").
+    # goes on with `train_eval --resume`; benchmarks/experiments/fetch_push_1m.md).
     "fetch_push_1m": Suite(
         tasks={"FetchPush-v4": PAPER_BUDGET},
         agents=["contrastive_rl", "sac_her_8envs_utd_1_8"],
         seeds=[0],
     ),
-    # SB3's HER agents as SB3's maintainers configure them (observations normalised, rewards not) beside the
-    # entry, at the paper's budget on two seeds: SAC at its strongest CPU setting and rl-zoo's TQC scaled for a CPU.
-    # Push, and hold it there (issue 44): the FetchPush entry and one change at a time, at 250k env steps on two
+    # Push, and hold it there: the FetchPush entry and one change at a time, at 250k env steps on two
     # seeds; time at goal and final-step success first, any-step and the block's final distance beside them.
     "push_hold": Suite(
         tasks={
@@ -217,12 +216,16 @@ SUITES = {
         ],
         seeds=[0, 1],
     ),
+    # SB3's HER agents as SB3's maintainers configure them (observations normalised, rewards not) beside the
+    # entry, at the paper's budget on two seeds: SAC at its strongest CPU setting and rl-zoo's TQC scaled for a CPU
+    # (benchmarks/experiments/her_baselines.md).
     "her_baselines": Suite(
         tasks={"FetchPush-v4": PAPER_BUDGET},
         agents=["contrastive_rl", "sac_her_batch_1024_utd_1_8", "tqc_her_cpu"],
         seeds=[0, 1],
     ),
-    # The same protocol on sawyer push with the paper code's 7-d goal, through its yaml entry.
+    # fetch_push_1m's protocol on sawyer push with the paper code's 7-d goal, through its yaml entry
+    # (benchmarks/experiments/sawyer_push_1m.md).
     "sawyer_push_1m": Suite(
         tasks={"sb3_contrastive/SawyerPushStateGoal-v0": PAPER_BUDGET},
         agents=["contrastive_rl", "sac_her_8envs_utd_1_8_sawyer"],
@@ -230,7 +233,7 @@ SUITES = {
     ),
     # F.2 (Fig. 9): contrastive RL against the model-based baseline on sawyer push, the 7-d goal's first 1, 3, 5 and 7
     # entries, by the final distance to the whole goal. The paper does not give F.2's budget (its runs are 1M env steps);
-    # 20k steps with 1,000 random ones fit a working period.
+    # 20k steps with 1,000 random ones fit a working period (benchmarks/experiments/goal_dimension.md).
     "goal_dimension": Suite(
         tasks={
             f"sb3_contrastive/SawyerPush{ids}-v0": Task(20_000, 5_000, eval_episodes=20, overrides=QUICK_WARMUP)
@@ -240,7 +243,8 @@ SUITES = {
         seeds=[0, 1],
         distance_figure=True,
     ),
-    # F.3 (Fig. 10): goals for the actor loss from future states, random states, or both, on the paper's NCE.
+    # F.3 (Fig. 10): goals for the actor loss from future states, random states, or both, on the paper's NCE
+    # (benchmarks/experiments/actor_goals.md).
     "actor_goals": Suite(
         tasks={
             "sb3_contrastive/PointReach-v0": Task(10_000, 1_000, eval_episodes=30),
@@ -249,20 +253,21 @@ SUITES = {
         agents=[f"contrastive_rl_actor_goals_{name}" for name in ACTOR_GOALS],
         seeds=[0, 1],
     ),
-    # Learning per env step (benchmarks/RESULTS.md, "Learning per env step"): the yaml entries, TD InfoNCE and the
-    # later recipes, with SAC + HER (rl-zoo's reach entry) as the reference on every rung. The committed
-    # contrastive_rl rows ran the entries of before 2026-12-18, the paper's binary NCE; the entries now hold JAXGCRL,
-    # and since 2026-12-19 the reach entries' gamma 0.9 (reach_and_stay).
+    # Learning per env step (benchmarks/experiments/ladder_reach.md, ladder_fetch_push.md, ladder_sawyer_push.md): the
+    # yaml entries, TD InfoNCE and the recipes that followed the paper, with SAC + HER (rl-zoo's reach entry) as the
+    # reference on every rung. The committed contrastive_rl rows of the reach rungs ran the paper's binary NCE at
+    # gamma 0.99 (the entries of `git show 42a547f~1:zoo_hyperparams/contrastive_rl.yml`); the reach entries hold
+    # JAXGCRL at gamma 0.9 (benchmarks/experiments/reach_and_stay.md).
     "ladder": Suite(
         tasks={
             "sb3_contrastive/PointReach-v0": Task(10_000, 1_000, eval_episodes=30),
             "FetchReach-v4": Task(8_000, 1_000, eval_episodes=30),
-            # The push rung: the best two of the reach rungs and the reach-and-stay fix, on the shipped entry's envs,
-            # goal and UTD, and the shipped entry at the paper code's one update per env step (learning per env step
-            # is this rung's axis). The shipped entry's own runs at this protocol are fetch_push_60's (evaluated every
-            # 10k). TD InfoNCE's recipe, level with STABLE_CRL over the reach rungs, joined later: its paper
-            # reports online gains on Fetch push among others. Then both with the entry's actor goals, and the entry
-            # with weight decay, with batches that hold 16 transitions per episode, and with layer norm.
+            # The push rung: the best two of the reach rungs and the -L2 energy that keeps PointReach at the goal, on
+            # the shipped entry's envs, goal and UTD, and the shipped entry at the paper code's one update per env step
+            # (learning per env step is this rung's axis). The shipped entry's own runs at this protocol are
+            # fetch_push_60's (evaluated every 10k). TD InfoNCE's recipe, level with STABLE_CRL over the reach rungs:
+            # its paper reports online gains on Fetch push among others. Then both with the entry's actor goals, and the
+            # entry with weight decay, with batches that hold 16 transitions per episode, and with layer norm.
             "FetchPush-v4": Task(
                 150_000,
                 10_000,
@@ -281,7 +286,7 @@ SUITES = {
                 ),
             ),
             # The sawyer rung, on the paper code's 7-d goal: the push rung's winner (the shipped entry), the reach
-            # rungs' (JAXGCRL) and SAC + HER's sawyer setting. The shipped entry's 1M run was at 0.00 at 100k.
+            # rungs' (JAXGCRL) and SAC + HER's sawyer setting (the shipped entry's 1M run: sawyer_push_1m).
             "sb3_contrastive/SawyerPushStateGoal-v0": Task(
                 100_000,
                 10_000,
@@ -303,7 +308,7 @@ SUITES = {
         ],
         seeds=[0, 1, 2],
     ),
-    # The ladder's data axis (benchmarks/RESULTS.md, "Learning per env step"): the FetchPush entry at other numbers of
+    # The ladder's data axis (benchmarks/experiments/data_axis.md): the FetchPush entry at other numbers of
     # envs and updates per env step, at fetch_push_60's protocol (60 minutes a run, two side by side), whose
     # contrastive_rl runs are its (4 envs, 1/2) point on another machine.
     "data_axis": Suite(
@@ -312,10 +317,10 @@ SUITES = {
         seeds=[0, 1],
     ),
     # JAXGCRL stays at the goal on PointReach where the defaults drift off it: its choices undone one at a time
-    # (the full recipe's runs are the ladder's). The committed PointReach and FetchReach rows ran at gamma 0.99; the
-    # two yaml entries took gamma 0.9 after them (so there the *_gamma_0_9 agents are now the entries' gamma).
-    # On ArmReach, a reaching task of our own (torque control: staying takes braking), the fix measured on PointReach
-    # (the -L2 energy) against the paper's NCE, the full JAXGCRL recipe and SAC + HER, at the issue's 15k env steps.
+    # (the full recipe's runs are the ladder's; benchmarks/experiments/reach_and_stay.md). The committed PointReach and
+    # FetchReach rows ran at gamma 0.99; the two yaml entries hold gamma 0.9 (so there the *_gamma_0_9 agents are the
+    # entries' gamma). On ArmReach, a reaching task of our own (torque control: staying takes braking), the -L2 energy
+    # that keeps PointReach at the goal against the paper's NCE, the full JAXGCRL recipe and SAC + HER, at 15k env steps.
     "reach_and_stay": Suite(
         tasks={
             "sb3_contrastive/PointReach-v0": Task(

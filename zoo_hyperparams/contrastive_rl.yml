@@ -13,19 +13,19 @@ FetchReach-v4:
   # 10,000 random steps (Table 2) would spend a third of this budget on a task that random
   # exploration already covers: the arm learns from its first episodes.
   learning_starts: 1000
-  # JaxGCRL's recipe (sb3_contrastive.crl.JAXGCRL): on the ladder (benchmarks/RESULTS.md, "Learning per env
-  # step", 3 seeds) it reached 0.9 any-step success at 3,667 env steps, against 4,667 for the paper's binary NCE
-  # and 4,333 for SAC + HER. Its learned alpha (target -0.5 dim(a)) also keeps the actor's std from collapsing,
-  # which made alpha = 0 swing between 0.76 and 1.0 late in training.
+  # JaxGCRL's recipe (sb3_contrastive.crl.JAXGCRL): on the ladder's FetchReach rung it reaches 0.9 any-step success
+  # in fewer env steps than the paper's binary NCE and SAC + HER (benchmarks/experiments/ladder_reach.md). Its
+  # learned alpha (target -0.5 dim(a)) keeps the actor's std from collapsing, where with alpha = 0 success swings
+  # late in training.
   loss: 'cpc'
   logsumexp_coef: 0.1
   ent_coef: 'auto'
   target_entropy: 'auto_0.5'
   random_goal_fraction: 0.0
   policy_kwargs: "dict(energy='l2', activation_fn=nn.SiLU)"
-  # A reach horizon: future goals ~10 steps ahead, so that passing through the goal scores less than staying. On
-  # the reach-and-stay suite (RESULTS.md, "Reach and stay", 2 seeds) it kept FetchReach at 1.00 final-step success
-  # and 0.9 at 3,000-4,000 env steps, time at goal 0.96 -> 0.97, and took the held-out ArmReach from 0.53 to 0.75.
+  # A reach horizon: future goals ~10 steps ahead, so that passing through the goal scores less than staying
+  # (gamma 0.9 keeps FetchReach at 1.00 final-step and lifts the held-out ArmReach:
+  # benchmarks/experiments/reach_and_stay.md).
   gamma: 0.9
 
 FetchPush-v4:
@@ -33,19 +33,18 @@ FetchPush-v4:
   policy: 'MultiInputPolicy'
   monitor_kwargs: "dict(info_keywords=('is_success',))"
   # The paper code's goal: the whole 25-d state, the commanded goal holding the target at the gripper's
-  # and at the block's slots (benchmarks/RESULTS.md, "FetchPush": the block-only goal stays at the
-  # zero-action rate).
+  # and at the block's slots (the block-only goal stays at the zero-action rate:
+  # benchmarks/experiments/fetch_push_goals.md).
   env_wrapper: sb3_contrastive.envs.state_goals.FetchStateGoal
-  # For a CPU box: 4 envs and 32 updates per 64 env steps (update-to-data ratio 1/2; beside another run on
-  # 2 cores 76-95 env steps/s on an Intel Xeon, 76 beside a second run of itself, ~55 on an AMD EPYC) instead of the
-  # paper's 1 update per env step; 1/4 (4 or 8 envs) measured level per minute and behind per env step, 1/8 (4 or 8
-  # envs) and 8 envs at 1/2 behind on both (benchmarks/RESULTS.md, "The data axis on FetchPush").
+  # For a CPU box: 4 envs and 32 updates per 64 env steps (update-to-data ratio 1/2) instead of the paper's 1
+  # update per env step: 1/4 (4 or 8 envs) is level per minute and behind per env step, 1/8 (4 or 8 envs) and 8 envs
+  # at 1/2 behind on both (benchmarks/experiments/data_axis.md).
   n_envs: 4
   train_freq: 16
   gradient_steps: 32
 
-# Slide and pick-and-place take push's goal choice, the whole state (the block-only goal stayed at the zero-action
-# rate on push: benchmarks/RESULTS.md, "FetchPush"); not measured on these two tasks.
+# Slide and pick-and-place take push's goal choice, the whole state (the block-only goal stays at the zero-action
+# rate on push: benchmarks/experiments/fetch_push_goals.md); not measured on these two tasks.
 FetchSlide-v4:
   n_timesteps: !!float 1e6
   policy: 'MultiInputPolicy'
@@ -60,9 +59,9 @@ FetchPickAndPlace-v4:
 
 # Image Fetch (64x64 camera images; the goal is an image of the scene at the goal). Image-task settings
 # of Table 2: train-collect interval 64 and a learned entropy coefficient, towards the paper code's target
-# entropy of 0 (its config.py; not -dim(a)). Not measured here. On the image maze the paper's NCE on raw images
-# collapsed to one logit for every pair, and these entries keep it: where little of a scene moves, try the maze
-# entries' loss='cpc_backward', logsumexp_coef=0.0 and center_images=True (benchmarks/RESULTS.md, "The image maze").
+# entropy of 0 (its config.py; not -dim(a)). Not measured here. These entries keep the paper's NCE, which on the
+# image maze's raw images collapses to one logit for every pair: where little of a scene moves, try the maze entries'
+# loss='cpc_backward', logsumexp_coef=0.0 and center_images=True (benchmarks/experiments/image_maze.md).
 sb3_contrastive/FetchReachImage-v0: &fetch_image
   n_timesteps: !!float 1e6
   policy: 'MultiInputPolicy'
@@ -72,8 +71,7 @@ sb3_contrastive/FetchReachImage-v0: &fetch_image
   ent_coef: 'auto'
   target_entropy: 0.0
   # The actor reads the critic's CNN features, detached (as DrQ and SAC-AE), instead of two CNNs of its own (the
-  # paper code's actor has its own encoder): 10.3 instead of 19.5 GFLOP per update at batch 256 on the maze
-  # (benchmarks/RESULTS.md, "Image updates").
+  # paper code's actor has its own encoder): about half the FLOPs per update (benchmarks/experiments/image_update_costs.md).
   policy_kwargs: "dict(actor_encoder='critic')"
 
 sb3_contrastive/FetchPushImage-v0:
@@ -85,19 +83,19 @@ sb3_contrastive/PointReach-v0:
   monitor_kwargs: "dict(info_keywords=('is_success',))"
   learning_starts: 1000
   batch_size: 128
-  # JaxGCRL's recipe, as FetchReach's: final-step success 1.00 at 10k env steps on 3 seeds, where the paper's
-  # binary NCE reaches the goal and drifts off it (0.52 final-step, 0.78 any-step; RESULTS.md, "Learning per env step").
+  # JaxGCRL's recipe, as FetchReach's: it ends at the goal, where the paper's binary NCE reaches the goal and drifts
+  # off it (benchmarks/experiments/ladder_reach.md).
   loss: 'cpc'
   logsumexp_coef: 0.1
   ent_coef: 'auto'
   target_entropy: 'auto_0.5'
   random_goal_fraction: 0.0
   policy_kwargs: "dict(net_arch=[64, 64], repr_dim=16, energy='l2', activation_fn=nn.SiLU)"
-  # FetchReach's reach horizon: time at goal 0.81 -> 0.83, 0.9 final-step success at 2,000 env steps on both seeds.
+  # FetchReach's reach horizon (benchmarks/experiments/reach_and_stay.md).
   gamma: 0.9
 
 # A reaching task of our own, held out from the recipe choices: the paper's binary NCE at PointReach's sizes, so that
-# the reach-and-stay suite compares the recipes on it from the package defaults (RESULTS.md, "Reach and stay").
+# the reach-and-stay suite compares the recipes on it from the package defaults (benchmarks/experiments/reach_and_stay.md).
 sb3_contrastive/ArmReach-v0:
   n_timesteps: !!float 2e4
   policy: 'MultiInputPolicy'
@@ -124,10 +122,9 @@ sb3_contrastive/PointSpiral11x11Image-v0: &point_maze_image
   ent_coef: 'auto'
   target_entropy: 0.0
   # The paper's binary NCE (and CPC with its logsumexp penalty) collapses here: 14 of the image's 4,096 pixels move,
-  # and in 50 updates the critic settles at one logit for every pair, log(1 / 255), where it stayed for 51,600 env
-  # steps (~10k updates). Backward InfoNCE without the penalty (its free constant is per goal, which the actor's
-  # choice of action does not see) on images minus their running mean separates positives within 100 updates
-  # (benchmarks/RESULTS.md, "The image maze"). The actor reads the critic's CNN features, as above.
+  # and the critic settles at one logit for every pair, log(1 / 255). Backward InfoNCE without the penalty (its free
+  # constant is per goal, which the actor's choice of action does not see) on images minus their running mean
+  # separates positives (benchmarks/experiments/image_maze.md). The actor reads the critic's CNN features, as above.
   loss: 'cpc_backward'
   logsumexp_coef: 0.0
   policy_kwargs: "dict(actor_encoder='critic', center_images=True)"

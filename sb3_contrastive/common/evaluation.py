@@ -131,7 +131,7 @@ class GoalEvalCallback(EvalCallback):
             self.evaluations_results = list(self._restored["results"])
             self.evaluations_length = list(self._restored["lengths"])
             self.evaluations_successes = list(self._restored["successes"])
-            # Checkpoints written before time at goal and the final distance were recorded lack them.
+            # Checkpoints without time at goal and the final distance (an older format) restore them empty.
             self.metric_histories = {key: list(self._restored.get(key, [])) for key in self.METRICS}
             self.train_seconds_history = list(self._restored["train_seconds"])
             self._seconds_before = float(self._restored["seconds_now"][0])

@@ -39,7 +39,7 @@ class CenteredCombinedExtractor(CombinedExtractor):
     SB3's ``CombinedExtractor`` (vector keys flattened, image keys through the Nature CNN) whose CNNs each read their
     key's images minus the running mean image (``ImageCentering``). SB3's CNN on the raw images of the image maze
     does not learn where the point is: a position regression from its features stays at the variance for 300 Adam
-    steps, and learns with the static background subtracted (benchmarks/RESULTS.md, "The image maze").
+    steps, and learns with the static background subtracted (benchmarks/experiments/image_maze.md).
 
     :param observation_space: Dict observation space
     :param cnn_output_dim: Features of each image key's CNN

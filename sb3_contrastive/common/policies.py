@@ -25,10 +25,10 @@ ACTOR_STDS = ("softplus", "clamp")
 # Initial weights: "reference" (the paper's code: Glorot-uniform critic towers, VarianceScaling(1, fan_in,
 # uniform) actor, zero biases) or "torch" (PyTorch's defaults).
 WEIGHT_INITS = ("reference", "torch")
-# Policy options that the algorithms set unless policy_kwargs does (benchmarks/RESULTS.md, "ablations"): the paper
+# Policy options that the algorithms set unless policy_kwargs does (benchmarks/experiments/ablations.md): the paper
 # code's softplus std (as good as the clamp on the fast tasks, and its gradient never dies). Passed by the algorithms,
-# not as the policy's default, so that zips saved before the option existed (whose policy_kwargs lack it) load with
-# the clamped std they were trained with.
+# not as the policy's default, so that zips whose policy_kwargs lack the option load with the clamped std they were
+# trained with.
 POLICY_DEFAULTS: dict[str, Any] = {"actor_std": "softplus"}
 
 

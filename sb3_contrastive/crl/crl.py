@@ -73,12 +73,12 @@ class ContrastiveRL(GoalOffPolicyAlgorithm):
         tasks) or ``"auto_<k>"`` (``-k dim(a)``, e.g. ``"auto_0.5"`` as JaxGCRL)
     :param random_goal_fraction: Fraction of actor-loss goals that are random goals (the goals of other
         transitions of the batch); the rest are the transitions' own future goals. 0.5 as in the paper's code
-        (its Table 2 says 1.0, which measured worse on PointReach: benchmarks/RESULTS.md, "ablations"); 0.0
+        (its Table 2 says 1.0, which measures worse on PointReach: benchmarks/experiments/ablations.md); 0.0
         offline (Table 3).
     :param double_actor_batch: If True (the paper's code), the actor loss sees every row twice, with its own
         future goal and with a random goal, the two halves weighted ``1 - random_goal_fraction`` and
         ``random_goal_fraction``; if False, each row gets one goal, random with probability ``random_goal_fraction``.
-        Models saved before this option existed train on with the current default
+        Models whose saved settings lack this option train on with the current default
     :param bc_coef: Weight of behaviour cloning in the actor loss, ``bc_coef * -log pi(a_data | s, g) +
         (1 - bc_coef) * actor_loss`` (0.05 for offline training in the paper's code; 0 online), below 1: cloning alone
         is ``sb3_contrastive.GCBC``
@@ -92,7 +92,7 @@ class ContrastiveRL(GoalOffPolicyAlgorithm):
         precision: the networks' matmuls and convolutions in bfloat16 (``torch.autocast``, convolution weights
         channels-last), their weights, the logits, the action distributions and the losses in float32. On CPUs with
         bfloat16 matrix units (Intel AMX) image updates run about 1.6 times as fast
-        (benchmarks/RESULTS.md, "Image updates"); on other CPUs measure first (``python -m benchmarks.speed
+        (benchmarks/experiments/image_update_costs.md); on other CPUs measure first (``python -m benchmarks.speed
         --costs``). Collection runs in float32 either way
     :param step_envs_while_training: If True, each rollout's first env step is sent before the training phase and
         collected after it (its actions from the policy before those updates), so that envs in worker processes
