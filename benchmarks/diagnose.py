@@ -24,6 +24,11 @@ neither training nor evaluation used. Writes ``DIR/diagnosis.json`` (or ``--out`
   pool. Both are scored again on grouped batches (``grouped``: ``--group`` transitions of each episode, as
   ``transitions_per_episode`` trains), where ``--group - 1`` of a row's negatives share its episode: its accuracy
   over ``episode_chance_categorical`` is how well the critic ranks one episode's futures.
+- **At the goal** (ContrastiveRL, with the object's slots): at the first state of each held-out episode with the
+  object at its goal, the critic's logit ``f(s, a, g)`` of the action the policy takes there against that of
+  stopping (the zero action: Fetch's and sawyer's actions move the hand by a displacement), under the episode's
+  goal; and, for a goal with the gripper's slots (a whole-state goal), how far they put the gripper from the
+  object's target and from where the gripper is at that moment.
 """
 
 import argparse
@@ -111,6 +116,62 @@ def object_metrics(
         "gripper_reached": float(gripper_distance.min() < reach_radius),
         "closest_gripper_distance": float(gripper_distance.min()),
     }
+
+
+def at_goal_metrics(
+    model: ContrastiveRL,
+    episodes: list[Episode],
+    gripper: slice,
+    obj: slice,
+    success_slot: slice = slice(None),
+    normalizer: VecNormalize | None = None,
+) -> dict[str, float] | None:
+    """
+    :param model: A ContrastiveRL model
+    :param episodes: Its episodes, collected with ``info_keys=("is_success",)``
+    :param gripper: Slot of the gripper's xyz in the ``observation`` vector
+    :param obj: Slot of the object's xyz in the ``observation`` vector
+    :param success_slot: Slot of the object's target in ``desired_goal``
+    :param normalizer: The run's ``VecNormalize``, whose statistics the model reads its observations through
+    :return: Over the episodes whose object reaches the goal with a step left (None where none does): ``at_goal``
+        (their share), the first critic's mean logits of the policy's next action (``logit_policy``) and of the
+        zero action (``logit_stop``) there, ``policy_over_stop`` (the share with the policy's the higher), and for a
+        goal as long as the observation (whole-state): ``gripper_slot_to_target`` (m, the goal's gripper slots to the
+        object's target) and ``gripper_to_gripper_slot`` (m, the gripper to them)
+    """
+    states, actions = [], []
+    for episode in episodes:
+        # infos[t] follows action t: the state after it is t + 1, and action t + 1 is the one the policy takes there.
+        reached = np.flatnonzero(np.asarray(episode.infos[SUCCESS_KEY], dtype=bool)[:-1])  # type: ignore[index]
+        if len(reached):
+            states.append({key: value[reached[0] + 1] for key, value in episode.observations.items()})
+            actions.append(episode.actions[reached[0] + 1])
+    if not states:
+        return None
+    obs = {key: np.stack([state[key] for state in states]) for key in states[0]}
+    goal_key = model.policy.goal_key
+    model.policy.set_training_mode(False)
+    with th.no_grad():
+        tensors, _ = model.policy.obs_to_tensor(normalizer.normalize_obs(obs) if normalizer else obs)
+        critic_input = model.policy.critic_input(model.policy.state(tensors), tensors[goal_key])  # type: ignore[arg-type]
+        psi = model.critic.psi({goal_key: tensors[goal_key]})  # type: ignore[index]
+
+        def logits(env_actions: np.ndarray) -> np.ndarray:
+            scaled = th.as_tensor(model.policy.scale_action(env_actions), dtype=th.float32)
+            return model.critic.logits(model.critic.phi(critic_input, scaled), psi, pairwise=False)[0].numpy()
+
+        policy, stop = logits(np.stack(actions)), logits(np.zeros_like(np.stack(actions)))
+    metrics = {
+        "at_goal": len(states) / len(episodes),
+        "logit_policy": float(policy.mean()),
+        "logit_stop": float(stop.mean()),
+        "policy_over_stop": float(np.mean(policy > stop)),
+    }
+    if obs[goal_key].shape[1] == obs["observation"].shape[1]:
+        slots, target = obs[goal_key][:, gripper], obs[goal_key][:, success_slot][:, : obj.stop - obj.start]
+        metrics["gripper_slot_to_target"] = float(np.linalg.norm(slots - target, axis=1).mean())
+        metrics["gripper_to_gripper_slot"] = float(np.linalg.norm(obs["observation"][:, gripper] - slots, axis=1).mean())
+    return metrics
 
 
 def critic_metrics(model: ContrastiveRL, n_batches: int, transitions_per_episode: int = 1) -> dict[str, float]:
@@ -237,6 +298,8 @@ def diagnose(
             success_slot = slice(None)
         per_episode = [object_metrics(episode, *layout, success_slot, reach_radius) for episode in episodes]
         diagnosis["object"] = {key: float(np.mean([m[key] for m in per_episode])) for key in per_episode[0]}
+    if isinstance(model, ContrastiveRL) and layout is not None:
+        diagnosis["at_goal"] = at_goal_metrics(model, episodes, *layout, success_slot, normalizer)
     if isinstance(model, ContrastiveRL):
         model.buffer_size = sum(len(episode.actions) + 1 for episode in episodes)
         model.load_dataset(episodes)

@@ -77,6 +77,11 @@ def _runs(prefix: str, *agents: tuple[Any, ...]) -> tuple[Run, ...]:
     return tuple(Run(agent[0], f"{prefix}/{agent[1]}", *agent[2:]) for agent in agents)
 
 
+def _against_her(suite: str, env_id: str, budget: str, page: str) -> Comparison:
+    """:return: A suite's ContrastiveRL entry against SAC + HER and TD3 + HER on a task of the package's"""
+    return Comparison(env_id, budget, page, _runs(f"{suite}/sb3_contrastive_{env_id}", ENTRY, SAC, TD3))
+
+
 SAC, TD3 = ("SAC + HER", "sac_her", True), ("TD3 + HER", "td3_her", True)
 ENTRY = ("ContrastiveRL, the yaml entry", "contrastive_rl")
 DEFAULTS = ("ContrastiveRL, package defaults (the paper's NCE)", "contrastive_rl")
@@ -113,18 +118,13 @@ FAMILIES: dict[str, tuple[Comparison, ...]] = {
         Comparison("SawyerPushStateGoal-v0 (the paper code's 7-d goal)", "1M env steps (the paper's)", "sawyer_push_1m", _runs(
             "sawyer_push_1m/sb3_contrastive_SawyerPushStateGoal-v0", ENTRY,
             (SMALL_SAC, "sac_her_8envs_utd_1_8_sawyer", True))),
-        Comparison("SawyerPush-v0", "25 minutes of training", "hard_tasks", _runs(
-            "hard_tasks/sb3_contrastive_SawyerPush-v0", ENTRY, SAC, TD3)),
-        Comparison("SawyerBin-v0", "25 minutes of training", "hard_tasks", _runs(
-            "hard_tasks/sb3_contrastive_SawyerBin-v0", ENTRY, SAC, TD3)),
+        _against_her("hard_tasks", "SawyerPush-v0", "25 minutes of training", "hard_tasks"),
+        _against_her("hard_tasks", "SawyerBin-v0", "25 minutes of training", "hard_tasks"),
     ),
     "Mazes and the ant": (
-        Comparison("PointSpiral11x11-v0", "15k env steps", "quick_suite", _runs(
-            "quick/sb3_contrastive_PointSpiral11x11-v0", ENTRY, SAC, TD3)),
-        Comparison("PointNineRooms-v0", "15k env steps", "quick_suite", _runs(
-            "quick/sb3_contrastive_PointNineRooms-v0", ENTRY, SAC, TD3)),
-        Comparison("AntUMaze-v0", "25 minutes of training", "hard_tasks", _runs(
-            "hard_tasks/sb3_contrastive_AntUMaze-v0", ENTRY, SAC, TD3)),
+        _against_her("quick", "PointSpiral11x11-v0", "15k env steps", "quick_suite"),
+        _against_her("quick", "PointNineRooms-v0", "15k env steps", "quick_suite"),
+        _against_her("hard_tasks", "AntUMaze-v0", "25 minutes of training", "hard_tasks"),
     ),
     "Images": (
         Comparison("PointSpiral11x11Image-v0", "140 minutes of training", "image_maze", _runs(

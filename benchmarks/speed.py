@@ -4,6 +4,8 @@ Speed and memory of ContrastiveRL against SB3's SAC + HerReplayBuffer, measured 
     python -m benchmarks.speed [--steps 4000] [--compile] [--out benchmarks/results/speed.json]
     python -m benchmarks.speed --costs [--out benchmarks/results/update_costs.json]
     python -m benchmarks.speed --loops [--steps 4000] [--out benchmarks/results/loops.json]
+    python -m benchmarks.speed --profile [--steps 10000] [--out benchmarks/results/profile.json]
+    python -m benchmarks.speed --her-costs [--out benchmarks/results/her_update_costs.json]
 
 Both agents use the same env (FetchReach-v4), batch (256), networks ([256, 256]) and train/gradient
 frequency (16 env steps, then 16 gradient steps). Reported: env steps/s of the whole ``learn`` loop,
@@ -19,15 +21,26 @@ own and on the critic's, both also in bfloat16 mixed precision, and for scale SA
 with its benchmark entry (SB3's defaults: a CNN per image key in the actor, the critic and the target critic).
 
 ``--loops`` times the FetchPush entry's ``learn`` (its yaml settings) in each collection loop of ``LOOPS``, side by
-side in one run, alternated in rounds: SB3's loop with the envs in this process (the entry as it was), the envs in
+side in one run, alternated in rounds: SB3's loop with the envs in this process (the entry's own setting), the envs in
 worker processes, and the envs stepping while the gradient steps run (``step_envs_while_training``), at one and two
 torch threads.
+
+``--her-costs`` reports the same for SB3's HER agents on FetchPush-v4 at the batches and widths of ``HER_UPDATES``:
+rl-zoo's TQC + HER entry and the smaller ones that ``benchmarks/baselines/tqc_her_cpu.yml`` and ``sac_her.yml`` were
+sized from.
+
+``--profile`` runs the FetchPush entry's ``learn`` (its yaml settings, SB3's loop) under ``cProfile`` and splits each
+env step's milliseconds into the parts of ``PROFILE_PARTS`` (physics, acting, buffer insert, sampling, the update's
+forward passes and losses, backward, optimiser, logging) and the rest (SB3's loop, callbacks, Python); and the
+gradient steps under torch's profiler into the share of matrix products against every other op.
 """
 
 import argparse
+import cProfile
 import json
 import os
 import platform
+import pstats
 import time
 from pathlib import Path
 from typing import Any
@@ -36,6 +49,7 @@ import gymnasium as gym
 import gymnasium_robotics
 import numpy as np
 import torch as th
+from sb3_contrib import TQC
 from stable_baselines3 import SAC, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -161,6 +175,41 @@ def update_costs() -> dict[str, dict[str, float]]:
     return {name: gradient_step_cost(model, rates[getattr(model, "precision", "float32")]) for name, model in models.items()}
 
 
+# Name -> (algorithm, batch size, hidden layers) of a HER agent's update, 2 critics each.
+HER_UPDATES: dict[str, tuple[type[OffPolicyAlgorithm], int, list[int]]] = {
+    "TQC + HER, batch 2048 x [512, 512, 512] (rl-zoo)": (TQC, 2048, [512, 512, 512]),
+    "TQC + HER, batch 512 x [256, 256, 256]": (TQC, 512, [256, 256, 256]),
+    "TQC + HER, batch 256 x [256, 256, 256]": (TQC, 256, [256, 256, 256]),
+    "TQC + HER, batch 256 x [256, 256]": (TQC, 256, [256, 256]),
+    "SAC + HER, batch 1024 x [256, 256]": (SAC, 1024, [256, 256]),
+    "SAC + HER, batch 2048 x [256, 256]": (SAC, 2048, [256, 256]),
+}
+
+
+def her_update_costs(
+    updates: dict[str, tuple[type[OffPolicyAlgorithm], int, list[int]]] = HER_UPDATES, env_id: str = "FetchPush-v4"
+) -> dict[str, dict[str, float]]:
+    """:return: ``gradient_step_cost`` of each HER agent's update in ``updates``, its buffer filled by random actions"""
+    rate, costs = matmul_flops_per_second(), {}
+    for name, (algorithm, batch_size, net_arch) in updates.items():
+        model = algorithm(
+            "MultiInputPolicy",
+            gym.make(env_id),
+            replay_buffer_class=HerReplayBuffer,
+            replay_buffer_kwargs=dict(n_sampled_goal=4, goal_selection_strategy="future"),
+            policy_kwargs=dict(net_arch=net_arch, n_critics=2),
+            batch_size=batch_size,
+            learning_starts=10**9,
+            buffer_size=20_000,
+            seed=0,
+            device="cpu",
+        )
+        model.learn(1_000)
+        model.train(gradient_steps=2, batch_size=batch_size)  # warm-up
+        costs[name] = gradient_step_cost(model, rate, batch_size=batch_size, repeats=3)
+    return costs
+
+
 # Name -> (vec_env_class, step_envs_while_training, torch threads of the learner).
 LOOPS: dict[str, tuple[str, bool, int]] = {
     "SB3 loop, envs in this process": ("dummy", False, 1),
@@ -209,6 +258,62 @@ def collection_loops(
     return {name: {"env_steps_per_s": rate, "ratio": rate / rates[first]} for name, rate in rates.items()}
 
 
+# Part of an env step -> the functions (file path suffix, name) whose cumulative time it is.
+PROFILE_PARTS: dict[str, tuple[tuple[str, str], ...]] = {
+    "physics (the envs' step)": (("vec_env/dummy_vec_env.py", "step_wait"),),
+    "acting (policy forward)": (("common/off_policy_algorithm.py", "_sample_action"),),
+    "buffer insert": (("common/off_policy_algorithm.py", "_store_transition"),),
+    "sampling": (("common/buffers.py", "sample"),),
+    "backward": (("torch/_tensor.py", "backward"),),
+    "optimiser": (("torch/optim/optimizer.py", "wrapper"), ("torch/optim/optimizer.py", "zero_grad")),
+    "logging": (("crl/crl.py", "_record"),),
+}
+TRAIN = ("crl/crl.py", "train")
+MATMULS = ("aten::mm", "aten::addmm", "aten::bmm", "aten::matmul")
+
+
+def _cumulative_seconds(stats: pstats.Stats, functions: tuple[tuple[str, str], ...]) -> float:
+    """:return: The cumulative seconds of the functions (path suffix, name) in ``stats``"""
+    return sum(
+        row[3]
+        for (path, _, name), row in stats.stats.items()  # type: ignore[attr-defined]
+        if any(path.endswith(suffix) and name == function for suffix, function in functions)
+    )
+
+
+def profile_entry(
+    env_id: str = "FetchPush-v4", steps: int = 10_000, warm_up: int = 1_000, overrides: dict | None = None
+) -> dict[str, dict[str, float]]:
+    """
+    :param env_id: An env with a ContrastiveRL yaml entry
+    :param steps: Profiled env steps of ``learn``, after ``learning_starts`` and ``warm_up`` more
+    :param warm_up: Env steps of training before the profiled ones
+    :param overrides: Hyperparameters replacing the entry's (``train_eval.run_settings``)
+    :return: Each part's milliseconds per env step and share of the profiled time (``cProfile``'s own overhead
+        included: read the shares), and the matrix products' share of the gradient steps' op time (torch's profiler)
+    """
+    _, hyperparams, env_settings = run_settings(env_id, overrides=overrides)
+    env, _ = make_envs(env_id, gamma=hyperparams.get("gamma", 0.99), seed=0, **{"normalize": False, **env_settings})
+    model = ContrastiveRL("MultiInputPolicy", env, seed=0, device="cpu", **{**hyperparams, "buffer_size": 200_000})
+    model.learn(model.learning_starts + warm_up)
+    profiler = cProfile.Profile()
+    start = time.perf_counter()
+    profiler.runcall(model.learn, steps, reset_num_timesteps=False)
+    total = time.perf_counter() - start
+    stats = pstats.Stats(profiler)
+    seconds = {part: _cumulative_seconds(stats, functions) for part, functions in PROFILE_PARTS.items()}
+    inside_train = ("sampling", "backward", "optimiser", "logging")
+    seconds["forward passes and losses"] = _cumulative_seconds(stats, (TRAIN,)) - sum(seconds[p] for p in inside_train)
+    seconds["the rest (SB3's loop, callbacks, Python)"] = total - sum(seconds.values())
+    parts = {part: {"ms_per_env_step": 1000 * s / steps, "share": s / total} for part, s in seconds.items()}
+    with th.profiler.profile(activities=[th.profiler.ProfilerActivity.CPU]) as torch_profile:
+        model.train(gradient_steps=32, batch_size=model.batch_size)
+    op_times = {event.key: event.self_cpu_time_total for event in torch_profile.key_averages()}
+    matmul_share = sum(t for key, t in op_times.items() if key in MATMULS) / sum(op_times.values())
+    env.close()
+    return {**parts, "total": {"ms_per_env_step": 1000 * total / steps, "matmul_share_of_update_ops": matmul_share}}
+
+
 def write_results(results: dict[str, dict[str, Any]], out: Path, digits: int = 2) -> None:
     """Write ``results`` to the JSON file ``out`` and print them, a row per line, floats rounded to ``digits``."""
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -223,8 +328,18 @@ def main() -> None:
     parser.add_argument("--compile", action="store_true", help="also time ContrastiveRL with torch.compile")
     parser.add_argument("--costs", action="store_true", help="only FLOPs and ms of one gradient step, against their floor")
     parser.add_argument("--loops", action="store_true", help="only the FetchPush entry's learn in each collection loop")
+    parser.add_argument("--profile", action="store_true", help="only the FetchPush entry's env step, part by part")
+    parser.add_argument("--her-costs", action="store_true", help="only FLOPs and ms of SB3's HER agents' updates")
     parser.add_argument("--out", type=Path, default=None, help="default: benchmarks/results/speed.json (update_costs.json)")
     args = parser.parse_args()
+    if args.her_costs:
+        costs = {**her_update_costs(), "machine": {"platform": platform.platform(), "threads": th.get_num_threads()}}
+        write_results(costs, args.out or Path("benchmarks/results/her_update_costs.json"))
+        return
+    if args.profile:
+        profile = {**profile_entry(steps=args.steps), "machine": {"platform": platform.platform(), "cpus": os.cpu_count()}}
+        write_results(profile, args.out or Path("benchmarks/results/profile.json"), digits=3)
+        return
     if args.loops:
         loops = {**collection_loops(steps=args.steps), "machine": {"platform": platform.platform(), "cpus": os.cpu_count()}}
         write_results(loops, args.out or Path("benchmarks/results/loops.json"))

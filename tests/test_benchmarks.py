@@ -15,7 +15,7 @@ from stable_baselines3 import HerReplayBuffer
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from benchmarks.agents import AGENTS
-from benchmarks.diagnose import SUCCESS_KEY, buffer_episodes, critic_metrics, diagnose, object_metrics
+from benchmarks.diagnose import SUCCESS_KEY, at_goal_metrics, buffer_episodes, critic_metrics, diagnose, object_metrics
 from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, evaluate_strings, load_hyperparams, make_action_noise
 from benchmarks.suite import RESULTS, Job, launch, suite_jobs
 from benchmarks.suite_report import MILESTONE_CURVES, final_distances, floor_curve, plot_seeds, write_report
@@ -26,6 +26,7 @@ from sb3_contrastive import ContrastiveRL
 from sb3_contrastive.common.datasets import Episode, collect_episodes
 from sb3_contrastive.common.evaluation import evaluate_success
 from sb3_contrastive.envs import PointReachEnv
+from sb3_contrastive.envs.state_goals import FetchStateGoal
 from tests.conftest import make_point_env
 
 gym.register_envs(gymnasium_robotics)
@@ -315,6 +316,30 @@ def test_speed_times_each_collection_loop_on_the_same_entry():
 
 
 @pytest.mark.slow
+def test_the_profile_splits_an_env_step_into_parts_none_counted_twice():
+    from benchmarks.speed import PROFILE_PARTS, profile_entry
+
+    small = {"learning_starts": 100, "batch_size": 32}
+    profile = profile_entry("sb3_contrastive/PointReach-v0", steps=200, warm_up=50, overrides=small)
+    parts = {name: row for name, row in profile.items() if name != "total"}
+    assert set(PROFILE_PARTS) < set(parts)
+    # A part counted twice (a function inside another's time) would leave the rest below zero.
+    assert all(row["ms_per_env_step"] >= 0 for row in parts.values())
+    assert parts["physics (the envs' step)"]["ms_per_env_step"] > 0 and parts["backward"]["ms_per_env_step"] > 0
+    assert 0 < profile["total"]["matmul_share_of_update_ops"] < 1
+
+
+def test_her_update_costs_scale_with_the_batch():
+    from stable_baselines3 import SAC
+
+    from benchmarks.speed import her_update_costs
+
+    costs = her_update_costs({"small": (SAC, 32, [16]), "twice the batch": (SAC, 64, [16])})
+    assert costs["twice the batch"]["gflop"] == pytest.approx(2 * costs["small"]["gflop"], rel=0.05)
+    assert all(row["ms"] > 0 and row["floor_ms"] > 0 for row in costs.values())
+
+
+@pytest.mark.slow
 def test_train_eval_vectorises_wraps_merges_policy_kwargs_and_keeps_its_wall_clock_budget(tmp_path):
     overrides = {
         "n_envs": 2, "vec_env_class": "subproc", "env_wrapper": "sb3_contrastive.envs.state_goals.FetchStateGoal",
@@ -404,6 +429,37 @@ def test_object_metrics_follow_the_block_to_the_goal_past_it_and_off_the_table()
     without_infos = Episode(_pushed_episode(objects, grippers, [False] * 3).observations, np.zeros((3, 4)))
     with pytest.raises(ValueError, match="info_keys"):
         object_metrics(without_infos, slice(0, 3), slice(3, 6))
+
+
+def test_at_goal_metrics_score_the_policys_next_action_against_stopping_where_the_block_first_reaches_the_goal():
+    env = FetchStateGoal(gym.make("FetchPush-v4"))  # the paper's goal: gripper and block at the target
+    model = ContrastiveRL("MultiInputPolicy", env, seed=0)
+    target = np.array([1.3, 0.75, 0.42])
+    objects = [[1.1, 0.75, 0.42], [1.28, 0.75, 0.42], [1.3, 0.75, 0.42], [1.45, 0.75, 0.42]]
+    grippers = [[1.0, 0.75, 0.42], [1.23, 0.75, 0.42], [1.25, 0.75, 0.42], [1.4, 0.75, 0.42]]
+    episode = _pushed_episode(objects, grippers, [True, True, False])  # at the goal after the first action
+    goal = np.zeros(25)
+    goal[0:3] = goal[3:6] = target
+    episode.observations["desired_goal"] = np.tile(goal, (4, 1))
+    episode.observations["achieved_goal"] = episode.observations["observation"]  # a whole-state goal's
+    episode.actions[:] = [[0.5, 0.0, 0.0, 0.0], [0.9, -0.2, 0.1, 0.0], [0.0, 0.0, 0.0, 0.0]]
+    never = _pushed_episode(objects[:1] * 4, grippers[:1] * 4, [False] * 3)
+    never.observations["desired_goal"] = episode.observations["desired_goal"]
+    metrics = at_goal_metrics(model, [episode, never], slice(0, 3), slice(3, 6), env.success_slot)
+    assert metrics is not None and metrics["at_goal"] == 0.5
+    # The critic's own logit of state 1 (the first at the goal), with action 1 and with the zero action.
+    state = {key: th.as_tensor(value[1:2], dtype=th.float32) for key, value in episode.observations.items()}
+    with th.no_grad():
+        critic_input = model.policy.critic_input(model.policy.state(state), state["desired_goal"])
+        for action, key in ((episode.actions[1], "logit_policy"), (np.zeros(4), "logit_stop")):
+            scaled = th.as_tensor(model.policy.scale_action(action[None]), dtype=th.float32)
+            logit = model.critic(critic_input, scaled, {"desired_goal": state["desired_goal"]})[0, 0, 0].item()
+            assert metrics[key] == pytest.approx(logit, rel=1e-5, abs=1e-6)
+    assert metrics["policy_over_stop"] == float(metrics["logit_policy"] > metrics["logit_stop"])
+    # The paper's goal puts the gripper's slots on the target, 7 cm ahead of the gripper pushing the block there.
+    assert metrics["gripper_slot_to_target"] == pytest.approx(0.0)
+    assert metrics["gripper_to_gripper_slot"] == pytest.approx(0.07)
+    assert at_goal_metrics(model, [never], slice(0, 3), slice(3, 6)) is None
 
 
 def test_buffer_episodes_give_back_the_stored_episodes_in_the_envs_units():
