@@ -224,13 +224,17 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     # STABLE_CRL as a whole stays at the FetchPush floor, and this measures its choices apart on push.
     "contrastive_rl_layer_norm": ("contrastive_rl", {"policy_kwargs": {"layer_norm": True}}),
     # Push and hold, each one change from the FetchPush entry. The goal: the env's own (the block's
-    # position alone), or the paper's whole-state goal without the gripper's position and its offset to the block
-    # (the paper's commands the gripper onto the block's target).
+    # position alone), the paper's whole-state goal without the gripper's position and its offset to the block, or
+    # with the gripper commanded behind the block's target, where a gripper that pushed it there stops (the paper's
+    # commands the gripper onto the block's target).
     "contrastive_rl_block_goal": ("contrastive_rl", {"env_wrapper": None}),
-    "contrastive_rl_gripper_free_goal": (
-        "contrastive_rl",
-        {"env_wrapper": {"sb3_contrastive.envs.state_goals.FetchStateGoal": {"gripper": "free"}}},
-    ),
+    **{
+        f"contrastive_rl_gripper_{gripper}_goal": (
+            "contrastive_rl",
+            {"env_wrapper": {"sb3_contrastive.envs.state_goals.FetchStateGoal": {"gripper": gripper}}},
+        )
+        for gripper in ("free", "behind")
+    },
     # Deeper towers of the 1000-layer networks' kind (residual blocks, layer norm, SiLU), at the depth these cores
     # afford: 5 layers of 256 in 2 residual blocks of 2 cost 3.0x the entry's gradient step, 9 layers 5.9x (the
     # entry's [256, 256] with layer norm 1.07x; ratios measured side by side at one thread, beside other jobs).

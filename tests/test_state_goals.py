@@ -50,8 +50,29 @@ def test_fetch_gripper_free_goal_leaves_out_where_the_gripper_is():
     assert wrapped.compute_reward(achieved, desired, None) == plain.unwrapped.compute_reward(
         plain_obs["achieved_goal"], plain_obs["desired_goal"], None
     )
-    with pytest.raises(ValueError, match="Unknown gripper goal 'behind'"):
-        FetchStateGoal(gym.make("FetchPush-v4"), gripper="behind")
+    with pytest.raises(ValueError, match="Unknown gripper goal 'above'"):
+        FetchStateGoal(gym.make("FetchPush-v4"), gripper="above")
+
+
+def test_fetch_gripper_behind_goal_commands_the_gripper_short_of_the_target_on_the_line_of_the_push():
+    plain, wrapped = gym.make("FetchPush-v4"), FetchStateGoal(gym.make("FetchPush-v4"), gripper="behind")
+    for seed in (0, 1):
+        steps, plain_steps = rollout(wrapped, 20, seed), rollout(plain, 20, seed)
+        start, target = plain_steps[0][0]["observation"][3:6], plain_steps[0][0]["desired_goal"]
+        direction = np.array([*(target - start)[:2], 0.0]) / np.linalg.norm((target - start)[:2])
+        for (obs, info), (plain_obs, plain_info) in zip(steps, plain_steps, strict=True):
+            np.testing.assert_array_equal(obs["achieved_goal"], plain_obs["observation"])
+            goal = obs["desired_goal"]
+            # Fixed for the episode: the gripper 4.5 cm short of the target, level with it, the block 4.5 cm ahead.
+            np.testing.assert_allclose(goal[0:3], target - 0.045 * direction, atol=1e-12)
+            np.testing.assert_allclose(goal[3:6], target)
+            np.testing.assert_allclose(goal[6:9], 0.045 * direction, atol=1e-12)
+            np.testing.assert_allclose(goal[6:9], goal[3:6] - goal[0:3], atol=1e-12)  # the offset matches the slots
+            assert not goal[9:].any() and info.get("is_success") == plain_info.get("is_success")
+    # A new episode takes its own block's line.
+    assert not np.allclose(
+        rollout(wrapped, 0, 0)[0][0]["desired_goal"][0:3], rollout(wrapped, 0, 1)[0][0]["desired_goal"][0:3]
+    )
 
 
 def test_fetch_reach_goal_stays_the_gripper():

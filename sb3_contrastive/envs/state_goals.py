@@ -22,7 +22,9 @@ FETCH_GRIPPER = slice(0, 3)
 FETCH_OBJECT = slice(3, 6)
 FETCH_OBJECT_OFFSET = slice(6, 9)  # the object's position minus the gripper's
 # What FetchStateGoal's commanded goal says of the gripper on the object tasks.
-FETCH_GRIPPER_GOALS = ("target", "free")
+FETCH_GRIPPER_GOALS = ("target", "free", "behind")
+# How far behind the object's target "behind" puts the gripper: Fetch's block half-width (2.5 cm) and the fingers' (2 cm).
+FETCH_BEHIND_DISTANCE = 0.045
 FETCH_REACH_DIM = 10  # FetchReach has no object: its goal is the gripper slice, already the env's own
 
 
@@ -121,17 +123,20 @@ class FetchStateGoal(StateGoalWrapper):
 
     :param env: ``gym.make("FetchPush-v4")`` or another Fetch task
     :param gripper: With an object: ``"target"`` (the paper's: the commanded goal puts the gripper at the target and,
-        with zeros in the gripper-to-object offset, on the object) or ``"free"`` (the goal leaves out the gripper's
-        position and its offset to the object, so that nothing commands where the gripper ends)
+        with zeros in the gripper-to-object offset, on the object), ``"free"`` (the goal leaves out the gripper's
+        position and its offset to the object, so that nothing commands where the gripper ends) or ``"behind"`` (the
+        whole state, the gripper commanded ``behind_distance`` short of the target on the line from the object's
+        start to it, where a gripper that pushed the object there stops, and the offset to the object to match)
+    :param behind_distance: With ``gripper="behind"``: how far short of the target the gripper is commanded (m)
     """
 
-    def __init__(self, env: gym.Env, gripper: str = "target"):
+    def __init__(self, env: gym.Env, gripper: str = "target", behind_distance: float = FETCH_BEHIND_DISTANCE):
         if gripper not in FETCH_GRIPPER_GOALS:
             raise ValueError(f"Unknown gripper goal {gripper!r}: choose one of {FETCH_GRIPPER_GOALS}.")
         state_dim = env.observation_space["observation"].shape[0]  # type: ignore[index]
         if state_dim == FETCH_REACH_DIM:
             super().__init__(env, FETCH_GRIPPER, [FETCH_GRIPPER], FETCH_GRIPPER)
-        elif gripper == "target":
+        elif gripper in ("target", "behind"):
             super().__init__(env, slice(0, state_dim), [FETCH_GRIPPER, FETCH_OBJECT], FETCH_OBJECT)
         else:
             gripper_entries = {*range(state_dim)[FETCH_GRIPPER], *range(state_dim)[FETCH_OBJECT_OFFSET]}
@@ -139,6 +144,25 @@ class FetchStateGoal(StateGoalWrapper):
             object_slot = slice(kept.index(FETCH_OBJECT.start), kept.index(FETCH_OBJECT.start) + 3)
             super().__init__(env, kept, [object_slot], object_slot)
         self.gripper = gripper
+        self.behind_distance = behind_distance
+        self._push_direction: np.ndarray | None = None  # the episode's, from the object's start to the target (xy)
+
+    def reset(self, **kwargs: Any) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        self._push_direction = None
+        return super().reset(**kwargs)
+
+    def observation(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        goals = super().observation(observation)
+        if self.gripper != "behind" or observation["observation"].shape[0] == FETCH_REACH_DIM:
+            return goals
+        if self._push_direction is None:
+            offset = observation["desired_goal"] - observation["observation"][FETCH_OBJECT]
+            offset[2] = 0.0
+            self._push_direction = offset / max(float(np.linalg.norm(offset)), 1e-6)
+        behind = self.behind_distance * self._push_direction
+        goals["desired_goal"][FETCH_GRIPPER] = observation["desired_goal"] - behind
+        goals["desired_goal"][FETCH_OBJECT_OFFSET] = behind  # the object's position minus the gripper's
+        return goals
 
 
 class AtRestGoal(gym.ObservationWrapper):
