@@ -85,21 +85,27 @@ def _against_her(suite: str, env_id: str, budget: str, page: str) -> Comparison:
 SAC, TD3 = ("SAC + HER", "sac_her", True), ("TD3 + HER", "td3_her", True)
 ENTRY = ("ContrastiveRL, the yaml entry", "contrastive_rl")
 DEFAULTS = ("ContrastiveRL, package defaults (the paper's NCE)", "contrastive_rl")
+REACH_ENTRY = "ContrastiveRL, the yaml entry (JAXGCRL at gamma 0.9)"
 SMALL_SAC = "SAC + HER, rewards normalised, batch 256, 1 update per 8 env steps"
+
+
+def _reach(env_id: str, folder: str, budget: str) -> Comparison:
+    """:return: A reach task's yaml entry (the reach-and-stay suite's runs) beside the ladder's agents"""
+    entry = _runs(f"reach_and_stay/{folder}", (REACH_ENTRY, "contrastive_rl_jaxgcrl_gamma_0_9", False, "reach_and_stay"))
+    ladder = _runs(f"ladder/{folder}", ("ContrastiveRL, JAXGCRL at gamma 0.99", "contrastive_rl_jaxgcrl"), DEFAULTS,
+                   ("GCBC", "gcbc"), ("model-based", "model_based"), SAC)  # fmt: skip
+    return Comparison(env_id, budget, "ladder_reach", entry + ladder + _runs(f"ablations/{folder}", TD3))
+
+
 # The headline comparisons, by task family. Which agents a comparison holds is the experiment's design (its page
 # says why); each number comes from the summaries.
 FAMILIES: dict[str, tuple[Comparison, ...]] = {
     "Reaching": (
-        Comparison("PointReach-v0", "10k env steps", "ladder_reach", _runs(
-            "ladder/sb3_contrastive_PointReach-v0", ("ContrastiveRL, the yaml entry (JAXGCRL)", "contrastive_rl_jaxgcrl"),
-            DEFAULTS, ("GCBC", "gcbc"),
-            ("model-based", "model_based"), SAC) + _runs("ablations/sb3_contrastive_PointReach-v0", TD3)),
-        Comparison("FetchReach-v4", "8k env steps", "ladder_reach", _runs(
-            "ladder/FetchReach-v4", ("ContrastiveRL, the yaml entry (JAXGCRL)", "contrastive_rl_jaxgcrl"),
-            DEFAULTS, ("GCBC", "gcbc"),
-            ("model-based", "model_based"), SAC) + _runs("ablations/FetchReach-v4", TD3)),
+        _reach("PointReach-v0", "sb3_contrastive_PointReach-v0", "10k env steps"),
+        _reach("FetchReach-v4", "FetchReach-v4", "8k env steps"),
         Comparison("ArmReach-v0", "15k env steps", "reach_and_stay", _runs(
-            "reach_and_stay/sb3_contrastive_ArmReach-v0", DEFAULTS,
+            "reach_and_stay/sb3_contrastive_ArmReach-v0", ("ContrastiveRL, the yaml entry (the paper's NCE)",
+                                                           "contrastive_rl"),
             ("ContrastiveRL, JAXGCRL at gamma 0.9", "contrastive_rl_jaxgcrl_gamma_0_9"),
             ("ContrastiveRL, NCE with the -L2 energy at gamma 0.8", "contrastive_rl_nce_l2_gamma_0_8"), SAC)),
     ),
