@@ -275,8 +275,12 @@ def experiment_pages() -> list[tuple[str, str, str]]:
     return pages
 
 
-def experiments_list(link: str) -> list[str]:
-    return [f"- [{title}]({link}experiments/{slug}.md): {question}" for slug, title, question in experiment_pages()]
+def experiments_list(link: str, questions: bool = True) -> list[str]:
+    """:return: A markdown list of the experiment pages, each with its question (``questions``) or its title alone"""
+    return [
+        f"- [{title}]({link}experiments/{slug}.md)" + (f": {question}" if questions else "")
+        for slug, title, question in experiment_pages()
+    ]
 
 
 def render_results() -> str:
@@ -287,8 +291,9 @@ def render_results() -> str:
     for family, comparisons in FAMILIES.items():
         lines += [f"## {family}", "", *family_table(comparisons, ""), ""]
     lines += ["## Experiments", "",
-              "Each page: the question, the command, the commit, the table, the figure and the conclusion.", "",
-              *experiments_list(""), ""]  # fmt: skip
+              "Each page: the question, the command, the commit, the table, the figure and the conclusion (the questions are\n"
+              "listed in the docs' benchmarks guide, `docs/guide/benchmarks.md`).", "",
+              *experiments_list("", questions=False), ""]  # fmt: skip
     return "\n".join(lines)
 
 
