@@ -154,8 +154,9 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     "sac_her_zoo_push_utd_1_8": ("sac_her", {"gamma": 0.95, "learning_rate": 1e-3, "tau": 0.05, "gradient_steps": 8}),
     "sac_her_8envs_utd_1_8": ("sac_her", SAC_HER_8ENVS_UTD_1_8),
     # SAC + HER with rl-zoo's FetchPush settings and the larger batch that stands in for HER's many workers
-    # (DLR-RM/stable-baselines3#318), at the learning compute of ContrastiveRL's entry: 67 ms an update of batch 1024
-    # at one thread, one update per 8 env steps (8.4 ms per env step; the entry's 10).
+    # (DLR-RM/stable-baselines3#318), at the learning compute of ContrastiveRL's entry: 64 ms an update of batch 1024
+    # at one thread (`python -m benchmarks.speed --her-costs`), one update per 8 env steps (8 ms per env step; the
+    # entry's 10).
     "sac_her_batch_1024_utd_1_8": (
         "sac_her",
         {"batch_size": 1024, "gradient_steps": 8, "gamma": 0.95, "learning_rate": 1e-3, "tau": 0.05},

@@ -1,11 +1,12 @@
 # tqc_her.yml (rl-baselines3-zoo's TQC + HER Fetch entries) scaled down to the learning compute of ContrastiveRL's
 # FetchPush entry on a 2-core CPU: ~10 ms of gradient steps per env step at one torch thread. Measured per update
-# (torch FlopCounterMode; one thread, AMD EPYC, nothing else running): rl-zoo's batch 2048 x [512, 512, 512],
-# 40.5 GFLOP, 784 ms; batch 512 x [256, 256, 256], 2.65 GFLOP, 77 ms; batch 256 x [256, 256, 256], 1.33 GFLOP,
-# 46 ms; batch 256 x [256, 256], 0.72 GFLOP, 33 ms (ContrastiveRL's entry: 0.67 GFLOP, 20 ms).
+# (`python -m benchmarks.speed --her-costs`, benchmarks/experiments/speed.md; one thread, AMD EPYC, nothing else
+# running): rl-zoo's batch 2048 x [512, 512, 512], 40.5 GFLOP, 829 ms; batch 512 x [256, 256, 256], 2.65 GFLOP,
+# 85 ms; batch 256 x [256, 256, 256], 1.33 GFLOP, 47 ms; batch 256 x [256, 256], 0.72 GFLOP, 35 ms (ContrastiveRL's
+# entry: 0.67 GFLOP, 20 ms).
 # Scaled: the width (512 -> 256, 4x fewer FLOP per sample) and the batch (2048 -> 512), keeping rl-zoo's three
 # layers and its large batch, the first lever for HER on few workers (DLR-RM/stable-baselines3#318); one update
-# per 8 env steps (rl-zoo: 1) over ContrastiveRL's 4 envs, 16 steps each per rollout (77 ms / 8 = 9.7 ms per env
+# per 8 env steps (rl-zoo: 1) over ContrastiveRL's 4 envs, 16 steps each per rollout (85 ms / 8 = 10.6 ms per env
 # step). Everything else is rl-zoo's: gamma 0.95, lr 1e-3, tau 0.05, 2 critics, HER future 4, no VecNormalize.
 #   python -m sb3_contrastive.zoo train --algo tqc --env FetchPush-v4 -conf benchmarks/baselines/tqc_her_cpu.yml
 
