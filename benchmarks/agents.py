@@ -163,6 +163,11 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     ),
     # sb3-contrib's TQC + HER, rl-zoo's FetchPush agent, scaled down for a CPU (benchmarks/baselines/tqc_her_cpu.yml).
     "tqc_her_cpu": ("tqc_her_cpu", {}),
+    # The same agent nearer the one-worker setting of OpenAI's HER baselines (baselines/her/experiment/config.py:
+    # batch 256, three layers of 256, 40 updates per cycle of 2 episodes, 0.4 per env step): batch 256 and one update
+    # per 2 env steps, 47 ms an update at one thread (23.5 ms per env step, 2.3x the learning compute of
+    # ContrastiveRL's entry).
+    "tqc_her_cpu_utd_1_2": ("tqc_her_cpu", {"batch_size": 256, "gradient_steps": 32}),
     # The same on the sawyer tasks: HER samples once every env has ended an episode, and 8 of 150 steps take 1,200.
     "sac_her_8envs_utd_1_8_sawyer": ("sac_her", {**SAC_HER_8ENVS_UTD_1_8, "learning_starts": 8 * 150}),
     # The contrastive-RL recipes that followed the paper (sb3_contrastive.crl.JAXGCRL and STABLE_CRL; TD InfoNCE's

@@ -222,7 +222,7 @@ SUITES = {
     # (benchmarks/experiments/her_baselines.md).
     "her_baselines": Suite(
         tasks={"FetchPush-v4": PAPER_BUDGET},
-        agents=["contrastive_rl", "sac_her_batch_1024_utd_1_8", "tqc_her_cpu"],
+        agents=["contrastive_rl", "sac_her_batch_1024_utd_1_8", "tqc_her_cpu", "tqc_her_cpu_utd_1_2"],
         seeds=[0, 1],
     ),
     # fetch_push_1m's protocol on sawyer push with the paper code's 7-d goal, through its yaml entry
