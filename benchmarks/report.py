@@ -56,6 +56,25 @@ class Run:
 
 
 @dataclass(frozen=True)
+class Cited:
+    """
+    A published agent's evaluation curve, cited and not run here: an anchor for how far an agent gets per env step
+    at a scale this machine cannot run.
+
+    :param agent: Its name in the table
+    :param file: The json under ``benchmarks/results/cited`` that holds its source, its configuration and its curve
+        (``steps`` and the ``success_final`` at each)
+    :param steps: The env steps quoted: the table reads the last, the README's headline all of them
+    :param page: The experiment page that discusses it, where it is not the comparison's
+    """
+
+    agent: str
+    file: str
+    steps: tuple[int, ...]
+    page: str | None = None
+
+
+@dataclass(frozen=True)
 class Comparison:
     """
     Agents on one task under one budget, measured on the same machine with the same evaluation protocol.
@@ -63,13 +82,15 @@ class Comparison:
     :param task: The task's name in the table
     :param budget: The budget every run had (env steps, or training minutes)
     :param page: The experiment page (``benchmarks/experiments/<page>.md``) with the commands, curves and reading
-    :param runs: The agents
+    :param runs: The agents run here
+    :param cited: Published agents' curves beside them (not run here)
     """
 
     task: str
     budget: str
     page: str
     runs: tuple[Run, ...]
+    cited: tuple[Cited, ...] = ()
 
 
 def _runs(prefix: str, *agents: tuple[Any, ...]) -> tuple[Run, ...]:
@@ -116,7 +137,9 @@ FAMILIES: dict[str, tuple[Comparison, ...]] = {
             "her_baselines/FetchPush-v4",
             ("SAC + HER as SB3's maintainers configure it, batch 1024, 1 update per 8 env steps",
              "sac_her_batch_1024_utd_1_8", True, "her_baselines"),
-            ("TQC + HER, rl-zoo's entry scaled to this CPU", "tqc_her_cpu", True, "her_baselines"))),
+            ("TQC + HER, rl-zoo's entry scaled to this CPU", "tqc_her_cpu", True, "her_baselines")),
+            cited=(Cited("TQC + HER, rl-zoo's published FetchPush-v1 agent (batch 512 x [512] * 3, one update per env step)",
+                         "rl_zoo_tqc_her_FetchPush-v1", (250_000, 1_000_000), "her_baselines"),)),
         Comparison("FetchPush-v4", "60 minutes of training", "fetch_push_60", _runs(
             "fetch_push_60/FetchPush-v4", ENTRY, ("GCBC", "gcbc"),
             ("model-based", "model_based"), ("SAC + HER, 1 update per 8 env steps", "sac_her_utd_1_8", True),
@@ -205,6 +228,29 @@ def run_cells(run: Run) -> dict[str, str] | None:
     }  # fmt: skip
 
 
+def load_cited(cited: Cited) -> dict[str, Any]:
+    """:return: A cited curve's json"""
+    return json.loads((RESULTS / "cited" / f"{cited.file}.json").read_text())
+
+
+def cited_success(cited: Cited) -> dict[int, float]:
+    """:return: The cited agent's final-step success at each quoted env step"""
+    curve = load_cited(cited)
+    at_step = dict(zip(curve["steps"], curve["success_final"], strict=True))
+    missing = [steps for steps in cited.steps if steps not in at_step]
+    if missing:
+        raise ValueError(f"{cited.file}.json has no evaluation at {missing} env steps; quote steps it has: {curve['steps']}.")
+    return {steps: at_step[steps] for steps in cited.steps}
+
+
+def cited_cells(cited: Cited) -> dict[str, str]:
+    """:return: A cited agent's table cells at its last quoted env steps (it records final-step success only)"""
+    steps, success = list(cited_success(cited).items())[-1]
+    dash = dict.fromkeys(["seeds", "minutes", "any-step", "time at goal", "floor"], "—")
+    return {**dash, "agent": f"{cited.agent} (cited, not run here)", "env steps": _steps([{"steps": steps}]),
+            "final-step": f"{success:.2f}"}  # fmt: skip
+
+
 def _table(columns: list[str], rows: list[list[str]]) -> list[str]:
     return ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns), *("| " + " | ".join(row) + " |" for row in rows)]
 
@@ -226,13 +272,26 @@ def family_table(comparisons: tuple[Comparison, ...], link: str) -> list[str]:
     ]
     rows = []
     for comparison in comparisons:
-        for run in comparison.runs:
-            cells = run_cells(run)
+        cells_and_pages = [(run_cells(run), run.page) for run in comparison.runs]
+        for cells, slug in [*cells_and_pages, *((cited_cells(cited), cited.page) for cited in comparison.cited)]:
             if cells is not None:
-                slug = run.page or comparison.page
-                page = f"[{slug}]({link}experiments/{slug}.md)"
+                page = f"[{slug or comparison.page}]({link}experiments/{slug or comparison.page}.md)"
                 rows.append([comparison.task, comparison.budget, *(cells[c] for c in columns[2:-1]), page])
     return _table(columns, rows)
+
+
+def cited_sentences() -> list[str]:
+    """:return: One sentence per cited agent, its final-step success at each quoted env step and its source"""
+    sentences = []
+    for comparisons in FAMILIES.values():
+        for comparison in comparisons:
+            for cited in comparison.cited:
+                curve, success = load_cited(cited), cited_success(cited)
+                at = " and ".join(f"{value:.2f} at {_steps([{'steps': steps}])}" for steps, value in success.items())
+                sentences.append(f"Cited, not run here (beside {comparison.task}, {comparison.budget}): {cited.agent}, "
+                                 f"final-step success {at} env steps ({curve['episodes']} episodes each; "
+                                 f"{curve['source']}).")  # fmt: skip
+    return sentences
 
 
 def headline_table(link: str) -> list[str]:
@@ -300,7 +359,8 @@ def render_results() -> str:
 def render_block(kind: str, link: str) -> str:
     """:return: A generated block (``headline``: the headline table; ``experiments``: the index of the pages)"""
     if kind == "headline":
-        body = [*headline_table(link), "", f"Every agent, seed and budget: [{link}RESULTS.md]({link}RESULTS.md)."]
+        body = [*headline_table(link), "", *cited_sentences(), "",
+                f"Every agent, seed and budget: [{link}RESULTS.md]({link}RESULTS.md)."]  # fmt: skip
     else:
         body = [
             f"The tables of every task family: [benchmarks/RESULTS.md]({link}RESULTS.md). The experiments:",

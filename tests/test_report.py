@@ -81,6 +81,34 @@ def test_the_headline_sets_the_best_sb3_agent_beside_ours(tmp_path, monkeypatch)
     assert row == "| Task-v0 | 250k | 1 | 0.60 | 0.30 | strong | 0.90 | [page](experiments/page.md) |"
 
 
+def test_a_cited_curve_is_a_row_at_its_last_quoted_step_and_never_a_headline_agent(tmp_path, monkeypatch):
+    monkeypatch.setattr(report, "RESULTS", tmp_path)
+    (tmp_path / "cited").mkdir()
+    curve = {
+        "source": "owner/repo, file",
+        "episodes": 20,
+        "steps": [100_000, 200_000, 300_000],
+        "success_final": [0.1, 0.6, 0.9],
+    }
+    (tmp_path / "cited" / "curve.json").write_text(json.dumps(curve))
+    folder = tmp_path / "suite" / "ours" / "seed_0"
+    folder.mkdir(parents=True)
+    (folder / "summary.json").write_text(json.dumps(_summary(0, 0.3)))
+    cited = report.Cited("published", "curve", (200_000, 300_000))
+    comparison = report.Comparison("Task-v0", "300k", "page", (report.Run("CRL", "suite/ours"),), (cited,))
+    monkeypatch.setattr(report, "FAMILIES", {"family": (comparison,)})
+    row = report.family_table((comparison,), "")[-1]
+    cells = "published (cited, not run here) | — | 300k | — | — | 0.90 | — | —"
+    assert row == f"| Task-v0 | 300k | {cells} | [page](experiments/page.md) |"
+    assert report.cited_sentences() == [
+        "Cited, not run here (beside Task-v0, 300k): published, final-step success 0.60 at 200k and 0.90 at 300k env "
+        "steps (20 episodes each; owner/repo, file)."
+    ]
+    assert len(report.headline_table("")) == 2  # no SB3 agent run here: the cited curve is not one
+    with pytest.raises(ValueError, match="has no evaluation at \\[250000\\] env steps"):
+        report.cited_success(report.Cited("published", "curve", (250_000,)))
+
+
 def test_a_file_without_its_block_says_how_to_add_it(tmp_path):
     with pytest.raises(ValueError, match="has no generated block; add the two lines"):
         report.with_block("no block here", "x", tmp_path / "README.md")
