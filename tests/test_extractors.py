@@ -47,7 +47,8 @@ def image_model(**kwargs) -> ContrastiveRL:
 
 
 def test_center_images_centers_every_cnn_and_the_zip_keeps_the_means(tmp_path):
-    model = image_model().learn(300)
+    policy_kwargs = dict(net_arch=[32, 32], repr_dim=8, center_images=True, actor_encoder="own")
+    model = image_model(policy_kwargs=policy_kwargs).learn(300)
     extractors = [model.critic.phi_extractor, model.critic.psi_extractor, model.actor.features_extractor]
     assert all(isinstance(extractor, CenteredCombinedExtractor) for extractor in extractors)
     centerings = [m for m in model.policy.modules() if isinstance(m, ImageCentering)]

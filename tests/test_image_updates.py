@@ -27,7 +27,7 @@ def image_model(**policy_kwargs) -> ContrastiveRL:
 
 
 def test_actor_features_of_repeated_rows_are_those_of_each_row_alone():
-    model = image_model()
+    model = image_model(actor_encoder="own")
     th.manual_seed(0)
     data = model.replay_buffer.sample(16)
     states = model.policy.state(data.observations)
@@ -59,7 +59,7 @@ def gradient_step_flops(model: ContrastiveRL) -> int:
 
 @pytest.mark.slow
 def test_actor_reading_the_critics_encoders_trains_only_through_the_critic():
-    own, shared = image_model(), image_model(actor_encoder="critic")
+    own, shared = image_model(actor_encoder="own"), image_model(actor_encoder="critic")
     assert not any(isinstance(m, nn.Conv2d) for m in shared.actor.modules()), "no CNN of its own"
     assert sum(isinstance(m, nn.Conv2d) for m in own.actor.modules()) == 6  # two Nature CNNs (observation, goal)
     # The actor's optimiser holds no encoder weight, and its loss moves none of the critic's.
@@ -79,3 +79,20 @@ def test_actor_reading_the_critics_encoders_trains_only_through_the_critic():
     loaded = ContrastiveRL.load("/tmp/_shared_actor_encoder")
     assert loaded.policy.actor_encoder == "critic"
     np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], action, rtol=1e-5)
+
+
+@pytest.mark.parametrize(
+    "env_id, loss, encoder",
+    [
+        (ENV_ID, "nce", "critic"),
+        # TD InfoNCE's phi mixes the state's features with the commanded goal; the image density's psi reads the
+        # goal image itself: the actor keeps its own CNNs.
+        (ENV_ID, "td_infonce", "own"),
+        (ENV_ID, "model_based", "own"),
+        ("sb3_contrastive/PointReach-v0", "nce", "own"),  # vector states: no encoder to share
+    ],
+)
+def test_the_default_actor_reads_the_critics_encoders_where_there_are_images(env_id: str, loss: str, encoder: str):
+    model = ContrastiveRL("MultiInputPolicy", gym.make(env_id), loss=loss, buffer_size=100, device="cpu")
+    assert model.policy.actor_encoder == encoder
+    assert any(isinstance(m, nn.Conv2d) for m in model.actor.modules()) == (env_id == ENV_ID and encoder == "own")

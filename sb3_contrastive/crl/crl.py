@@ -14,13 +14,12 @@ from stable_baselines3.common.utils import FloatSchedule, get_parameters_by_name
 
 from sb3_contrastive.common.buffers import EpisodicGoalBuffer, GoalReplayBufferSamples
 from sb3_contrastive.common.off_policy import GoalOffPolicyAlgorithm
-from sb3_contrastive.common.policies import POLICY_DEFAULTS
 from sb3_contrastive.common.precision import autocast
 from sb3_contrastive.common.random_state import set_random_state
 from sb3_contrastive.crl.density import DENSITY_COMPONENTS
 from sb3_contrastive.crl.losses import CRITIC_LOSSES, logit_separation
 from sb3_contrastive.crl.options import check_options
-from sb3_contrastive.crl.policies import ContrastivePolicy, MultiInputPolicy
+from sb3_contrastive.crl.policies import CRL_POLICY_DEFAULTS, ContrastivePolicy, MultiInputPolicy
 
 SelfContrastiveRL = TypeVar("SelfContrastiveRL", bound="ContrastiveRL")
 
@@ -101,7 +100,7 @@ class ContrastiveRL(GoalOffPolicyAlgorithm):
     :param replay_buffer_class: Replay buffer class (an ``EpisodicGoalBuffer`` subclass)
     :param replay_buffer_kwargs: Keyword arguments of the replay buffer
     :param policy_kwargs: Keyword arguments of the policy (``net_arch``, ``repr_dim``, ``n_critics``,
-        ``state_keys``, ``goal_key``, ``achieved_goal_key``, ...); ``POLICY_DEFAULTS`` fills those it does not set
+        ``state_keys``, ``goal_key``, ``achieved_goal_key``, ...); ``CRL_POLICY_DEFAULTS`` fills those it does not set
     :param stats_window_size: Window size for the rollout logging, in episodes
     :param tensorboard_log: The log location for tensorboard (if None, no logging)
     :param verbose: Verbosity level: 0 for no output, 1 for info messages, 2 for debug messages
@@ -170,7 +169,7 @@ class ContrastiveRL(GoalOffPolicyAlgorithm):
             step_envs_while_training,
             replay_buffer_class=replay_buffer_class,
             replay_buffer_kwargs=replay_buffer_kwargs,
-            policy_kwargs={**POLICY_DEFAULTS, **(policy_kwargs or {})},
+            policy_kwargs={**CRL_POLICY_DEFAULTS, **(policy_kwargs or {})},
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
             verbose=verbose,

@@ -10,14 +10,18 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Combine
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_contrastive.common.policies import GoalConditionedPolicy, init_linear_layers
+from sb3_contrastive.common.policies import POLICY_DEFAULTS, GoalConditionedPolicy, init_linear_layers
 from sb3_contrastive.common.spaces import ACHIEVED_GOAL_KEY, GOAL_KEY, STATE_KEYS
 from sb3_contrastive.crl.critics import ContrastiveCritic, CriticFeatures
 from sb3_contrastive.crl.decoders import HA_SCHMIDHUBER_CHANNELS
 from sb3_contrastive.crl.density import FutureImageModel, FutureStateModel
 
 # What the actor reads: its own features extractor, or the critic's encoders (CriticFeatures).
-ACTOR_ENCODERS = ("own", "critic")
+ACTOR_ENCODERS = ("auto", "own", "critic")
+# ContrastiveRL's policy defaults beside the algorithms' shared ones: the actor on the critic's image encoders where
+# there are images (10.3 against 19.5 GFLOP an image update, benchmarks/experiments/image_update_costs.md). Passed by
+# the algorithm, not as the policy's default, so that zips whose policy_kwargs lack it load with the actor's own CNNs.
+CRL_POLICY_DEFAULTS: dict[str, Any] = {**POLICY_DEFAULTS, "actor_encoder": "auto"}
 
 
 class ContrastivePolicy(GoalConditionedPolicy):
@@ -50,8 +54,13 @@ class ContrastivePolicy(GoalConditionedPolicy):
         biases), e.g. 1e-12 as stable contrastive RL's code (Zheng et al. 2023) starts them near zero; None keeps
         ``weight_init``'s
     :param actor_encoder: What the actor reads: ``"own"`` (its own features extractor, e.g. CNNs on image
-        observations and goals; the paper code's image actor has its own encoder) or ``"critic"`` (the critic's
-        state and goal features, detached, as DrQ and SAC-AE; for images, half the CNN passes per update)
+        observations and goals; the paper code's image actor has its own encoder), ``"critic"`` (the critic's
+        state and goal features, detached, as DrQ and SAC-AE; for images, half the CNN passes per update: 10.3
+        against 19.5 GFLOP at batch 256 on the image maze, benchmarks/experiments/image_update_costs.md) or
+        ``"auto"``: ``"critic"`` where a state or goal key holds images and the critic is contrastive and not
+        goal-conditioned (the yaml's image entries, which learn the image maze with it), else ``"own"``. The
+        default here is the one of models saved before ``"auto"``; ``ContrastiveRL`` passes ``"auto"``
+        (``CRL_POLICY_DEFAULTS``)
     :param goal_conditioned_critic: Whether ``phi`` also reads a commanded goal, ``phi(s, a, g) . psi(g_future)``
         (TD InfoNCE's critic, its code's ``networks.py``); ``ContrastiveRL`` sets it from its ``loss``
     :param density_components: 0 for the contrastive critic; ``k > 0`` for the model-based baseline's density critic,
@@ -156,6 +165,9 @@ class ContrastivePolicy(GoalConditionedPolicy):
         self.final_layer_init = final_layer_init
         if actor_encoder not in ACTOR_ENCODERS:
             raise ValueError(f"Unknown actor_encoder {actor_encoder!r}: choose one of {ACTOR_ENCODERS}.")
+        if actor_encoder == "auto":
+            images = any(is_image_space(observation_space[key]) for key in (*self.state_keys, self.goal_key))
+            actor_encoder = "critic" if images and not goal_conditioned_critic and not density_components else "own"
         if actor_encoder == "critic" and goal_conditioned_critic:
             raise ValueError(
                 "actor_encoder='critic' reads phi's state features, which a goal-conditioned critic mixes with its goal: "
