@@ -47,12 +47,16 @@ class Run:
     :param folder: The folder holding its ``seed_*`` folders, relative to ``benchmarks/results``
     :param baseline: Whether it is one of SB3's agents (the README's headline sets the best one beside ours)
     :param page: The experiment page of this run, where it is not the comparison's
+    :param norm_reward: Whether it trained with its rewards normalised (``VecNormalize``'s default, which the HER
+        baselines' yaml had before they took SB3's HER configuration): the table says so, and the README's headline
+        leaves it out
     """
 
     agent: str
     folder: str
     baseline: bool = False
     page: str | None = None
+    norm_reward: bool = False
 
 
 @dataclass(frozen=True)
@@ -103,11 +107,12 @@ def _against_her(suite: str, env_id: str, budget: str, page: str) -> Comparison:
     return Comparison(env_id, budget, page, _runs(f"{suite}/sb3_contrastive_{env_id}", ENTRY, SAC, TD3))
 
 
-SAC, TD3 = ("SAC + HER", "sac_her", True), ("TD3 + HER", "td3_her", True)
+# The HER baselines of the runs made before they stopped normalising rewards (every state task but her_baselines').
+SAC, TD3 = ("SAC + HER", "sac_her", True, None, True), ("TD3 + HER", "td3_her", True, None, True)
 ENTRY = ("ContrastiveRL, the yaml entry", "contrastive_rl")
 DEFAULTS = ("ContrastiveRL, package defaults (the paper's NCE)", "contrastive_rl")
 REACH_ENTRY = "ContrastiveRL, the yaml entry (JAXGCRL at gamma 0.9)"
-SMALL_SAC = "SAC + HER, rewards normalised, batch 256, 1 update per 8 env steps"
+SMALL_SAC = "SAC + HER, batch 256, 1 update per 8 env steps"
 
 
 def _reach(env_id: str, folder: str, budget: str) -> Comparison:
@@ -133,7 +138,7 @@ FAMILIES: dict[str, tuple[Comparison, ...]] = {
     "Pushing": (
         Comparison("FetchPush-v4", "1M env steps (the paper's)", "fetch_push_1m", _runs(
             "fetch_push_1m/FetchPush-v4", ENTRY,
-            (SMALL_SAC, "sac_her_8envs_utd_1_8", True)) + _runs(
+            (SMALL_SAC, "sac_her_8envs_utd_1_8", True, None, True)) + _runs(
             "her_baselines/FetchPush-v4",
             ("SAC + HER as SB3's maintainers configure it, batch 1024, 1 update per 8 env steps",
              "sac_her_batch_1024_utd_1_8", True, "her_baselines"),
@@ -142,11 +147,11 @@ FAMILIES: dict[str, tuple[Comparison, ...]] = {
                          "rl_zoo_tqc_her_FetchPush-v1", (250_000, 1_000_000), "her_baselines"),)),
         Comparison("FetchPush-v4", "60 minutes of training", "fetch_push_60", _runs(
             "fetch_push_60/FetchPush-v4", ENTRY, ("GCBC", "gcbc"),
-            ("model-based", "model_based"), ("SAC + HER, 1 update per 8 env steps", "sac_her_utd_1_8", True),
-            ("TD3 + HER, 1 update per 8 env steps", "td3_her_utd_1_8", True))),
+            ("model-based", "model_based"), ("SAC + HER, 1 update per 8 env steps", "sac_her_utd_1_8", True, None, True),
+            ("TD3 + HER, 1 update per 8 env steps", "td3_her_utd_1_8", True, None, True))),
         Comparison("SawyerPushStateGoal-v0 (the paper code's 7-d goal)", "1M env steps (the paper's)", "sawyer_push_1m", _runs(
             "sawyer_push_1m/sb3_contrastive_SawyerPushStateGoal-v0", ENTRY,
-            (SMALL_SAC, "sac_her_8envs_utd_1_8_sawyer", True))),
+            (SMALL_SAC, "sac_her_8envs_utd_1_8_sawyer", True, None, True))),
         _against_her("hard_tasks", "SawyerPush-v0", "25 minutes of training", "hard_tasks"),
         _against_her("hard_tasks", "SawyerBin-v0", "25 minutes of training", "hard_tasks"),
     ),
@@ -157,7 +162,7 @@ FAMILIES: dict[str, tuple[Comparison, ...]] = {
     ),
     "Images": (
         Comparison("PointSpiral11x11Image-v0", "140 minutes of training", "image_maze", _runs(
-            "image_maze/sb3_contrastive_PointSpiral11x11Image-v0", ENTRY, SAC)),
+            "image_maze/sb3_contrastive_PointSpiral11x11Image-v0", ENTRY, ("SAC + HER", "sac_her", True))),
         Comparison("FetchReachImage-v0", "10k env steps", "image_tasks", (Run(ENTRY[0], "fetch_reach_image"),)),
     ),
 }  # fmt: skip
@@ -173,6 +178,10 @@ the short reach and maze budgets), read three ways, beside a floor:
 - **time at goal**: the mean share of an episode's steps spent at the goal ("—" for runs made before it was recorded);
 - **floor**: the any-step success of a policy that never moves, on the same seeds' evaluation episodes
   (`python -m benchmarks.zero_action`): where a task's goals are often solved at reset, success must clear it.
+
+SB3 agents marked "rewards normalised" trained with `VecNormalize`'s reward normalisation, which is not how SB3's
+maintainers configure HER agents (observations and goals only, as `benchmarks/baselines/*.yml` now do): their rows
+stay here, and the README's headline leaves them out.
 
 Budgets are the same within a comparison: env steps, or training minutes on this machine (then the env steps
 differ, and are the cell beside them). Curves, commands and the reading of each comparison are on its page."""
@@ -216,7 +225,7 @@ def run_cells(run: Run) -> dict[str, str] | None:
         return None
     in_progress = sum(s.get("complete") is False for s in summaries)
     return {
-        "agent": run.agent + (" (in progress)" if in_progress else ""),
+        "agent": run.agent + (", rewards normalised" if run.norm_reward else "") + (" (in progress)" if in_progress else ""),
         "seeds": str(len(summaries)),
         "env steps": _steps(summaries),
         "minutes": _mean_minutes(summaries),
@@ -302,7 +311,7 @@ def headline_table(link: str) -> list[str]:
     for comparisons in FAMILIES.values():
         for comparison in comparisons:
             ours = next((cells for run in comparison.runs if not run.baseline if (cells := run_cells(run))), None)
-            theirs = [cells for run in comparison.runs if run.baseline if (cells := run_cells(run))]
+            theirs = [cells for run in comparison.runs if run.baseline and not run.norm_reward if (cells := run_cells(run))]
             if ours is None or not theirs:
                 continue
             best = max(theirs, key=lambda cells: cells["final_step_value"])
@@ -310,6 +319,17 @@ def headline_table(link: str) -> list[str]:
             rows.append([comparison.task, comparison.budget, ours["seeds"], ours["any-step"], ours["final-step"],
                          best["agent"], best["final-step"], page])  # fmt: skip
     return _table(columns, rows)
+
+
+def left_out_of_headline() -> list[str]:
+    """:return: The comparisons whose SB3 agents all normalised their rewards, as "task (budget)", for the headline"""
+    return [
+        f"{comparison.task} ({comparison.budget})"
+        for comparisons in FAMILIES.values()
+        for comparison in comparisons
+        if (baselines := [run for run in comparison.runs if run.baseline and run_cells(run)])
+        and all(run.norm_reward for run in baselines)
+    ]
 
 
 def experiment_pages() -> list[tuple[str, str, str]]:
@@ -359,7 +379,9 @@ def render_results() -> str:
 def render_block(kind: str, link: str) -> str:
     """:return: A generated block (``headline``: the headline table; ``experiments``: the index of the pages)"""
     if kind == "headline":
-        body = [*headline_table(link), "", *cited_sentences(), "",
+        left_out = ("Left out here, their SB3 agents having normalised their rewards (not SB3's HER configuration): "
+                    + "; ".join(left_out_of_headline()) + ".")  # fmt: skip
+        body = [*headline_table(link), "", *cited_sentences(), "", left_out, "",
                 f"Every agent, seed and budget: [{link}RESULTS.md]({link}RESULTS.md)."]  # fmt: skip
     else:
         body = [

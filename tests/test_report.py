@@ -67,18 +67,25 @@ def test_a_run_without_a_metric_or_a_floor_shows_a_dash(tmp_path, monkeypatch):
 
 def test_the_headline_sets_the_best_sb3_agent_beside_ours(tmp_path, monkeypatch):
     monkeypatch.setattr(report, "RESULTS", tmp_path)
-    for agent, final in [("ours", 0.3), ("weak", 0.1), ("strong", 0.9)]:
+    for agent, final in [("ours", 0.3), ("weak", 0.1), ("strong", 0.9), ("normalised", 1.0)]:
         folder = tmp_path / "suite" / agent / "seed_0"
         folder.mkdir(parents=True)
         (folder / "summary.json").write_text(json.dumps(_summary(0, final)))
+    normalised = report.Run("normalised", "suite/normalised", True, norm_reward=True)
     runs = (
         report.Run("CRL", "suite/ours"),
         report.Run("weak", "suite/weak", True),
         report.Run("strong", "suite/strong", True),
+        normalised,  # the best, but not SB3's HER configuration: labelled in the tables, out of the headline
     )
-    monkeypatch.setattr(report, "FAMILIES", {"family": (report.Comparison("Task-v0", "250k", "page", runs),)})
-    row = report.headline_table("")[-1]
-    assert row == "| Task-v0 | 250k | 1 | 0.60 | 0.30 | strong | 0.90 | [page](experiments/page.md) |"
+    only_normalised = report.Comparison("Other-v0", "250k", "page", (report.Run("CRL", "suite/ours"), normalised))
+    comparisons = (report.Comparison("Task-v0", "250k", "page", runs), only_normalised)
+    monkeypatch.setattr(report, "FAMILIES", {"family": comparisons})
+    assert report.headline_table("")[2:] == [
+        "| Task-v0 | 250k | 1 | 0.60 | 0.30 | strong | 0.90 | [page](experiments/page.md) |"
+    ]
+    assert report.left_out_of_headline() == ["Other-v0 (250k)"]
+    assert report.run_cells(normalised)["agent"] == "normalised, rewards normalised"
 
 
 def test_a_cited_curve_is_a_row_at_its_last_quoted_step_and_never_a_headline_agent(tmp_path, monkeypatch):
