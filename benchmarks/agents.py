@@ -248,6 +248,12 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
         "contrastive_rl",
         {"policy_kwargs": {"net_arch": [256] * 5, "residual_block_size": 2, "layer_norm": True, "activation_fn": nn.SiLU}},
     ),
+    # The entry with its envs in worker processes, stepping while the learner trains (the actions chosen before the
+    # training phase, as in an actor-learner split): the speed loop's learning, checked against the entry's curve.
+    "contrastive_rl_step_envs_while_training": (
+        "contrastive_rl",
+        {"step_envs_while_training": True, "vec_env_class": "subproc"},
+    ),
     # The data axis: the FetchPush entry's collection (64 env steps a rollout) over other numbers of envs and updates
     # per env step.
     **{
