@@ -248,11 +248,13 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
         "contrastive_rl",
         {"policy_kwargs": {"net_arch": [256] * 5, "residual_block_size": 2, "layer_norm": True, "activation_fn": nn.SiLU}},
     ),
-    # The entry with its envs in worker processes, stepping while the learner trains (the actions chosen before the
-    # training phase, as in an actor-learner split): the speed loop's learning, checked against the entry's curve.
-    "contrastive_rl_step_envs_while_training": (
+    # The entry on the overlapped loop: its envs in worker processes, stepping while the learner trains (the actions
+    # chosen before the training phase, as in an actor-learner split), one vectorised env step and 2 updates a rollout
+    # (the entry's updates per env step, every env step in flight while updates run): the fast loop's learning,
+    # checked against the entry's curve (benchmarks/experiments/speed.md).
+    "contrastive_rl_overlapped_loop": (
         "contrastive_rl",
-        {"step_envs_while_training": True, "vec_env_class": "subproc"},
+        {"step_envs_while_training": True, "vec_env_class": "subproc", "train_freq": 1, "gradient_steps": 2},
     ),
     # The data axis: the FetchPush entry's collection (64 env steps a rollout) over other numbers of envs and updates
     # per env step.

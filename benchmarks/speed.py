@@ -23,7 +23,8 @@ with its benchmark entry (SB3's defaults: a CNN per image key in the actor, the 
 ``--loops`` times the FetchPush entry's ``learn`` (its yaml settings) in each collection loop of ``LOOPS``, side by
 side in one run, alternated in rounds: SB3's loop with the envs in this process (the entry's own setting), the envs in
 worker processes, and the envs stepping while the gradient steps run (``step_envs_while_training``), at one and two
-torch threads.
+torch threads, with the entry's rollouts of 16 vectorised env steps or of one (each env step in flight while updates
+run, the updates per env step unchanged).
 
 ``--her-costs`` reports the same for SB3's HER agents on FetchPush-v4 at the batches and widths of ``HER_UPDATES``:
 rl-zoo's TQC + HER entry and the smaller ones that ``benchmarks/baselines/tqc_her_cpu.yml`` and ``sac_her.yml`` were
@@ -43,7 +44,7 @@ import platform
 import pstats
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import gymnasium_robotics
@@ -210,13 +211,43 @@ def her_update_costs(
     return costs
 
 
-# Name -> (vec_env_class, step_envs_while_training, torch threads of the learner).
-LOOPS: dict[str, tuple[str, bool, int]] = {
-    "SB3 loop, envs in this process": ("dummy", False, 1),
-    "SB3 loop, envs in workers": ("subproc", False, 1),
-    "envs step while training, 1 thread": ("subproc", True, 1),
-    "envs step while training, 2 threads": ("subproc", True, 2),
+class Loop(NamedTuple):
+    """
+    :param vec_env_class: ``"dummy"`` (the envs in the learner's process) or ``"subproc"`` (in worker processes)
+    :param overlap: ``step_envs_while_training``
+    :param threads: Torch threads of the learner
+    :param rollout_steps: Vectorised env steps per rollout, the updates per rollout scaled with them so that the
+        updates per env step stay the entry's (None: the entry's ``train_freq``). With 1, every env step is in flight
+        while the updates run, where the entry's 16 overlap one of 16.
+    """
+
+    vec_env_class: str
+    overlap: bool
+    threads: int
+    rollout_steps: int | None = None
+
+
+LOOPS: dict[str, Loop] = {
+    "SB3 loop, envs in this process": Loop("dummy", False, 1),
+    "SB3 loop, envs in workers": Loop("subproc", False, 1),
+    "envs step while training, 1 thread": Loop("subproc", True, 1),
+    "envs step while training, 2 threads": Loop("subproc", True, 2),
+    "envs step while training, 1 env step a rollout, 1 thread": Loop("subproc", True, 1, 1),
+    "envs step while training, 1 env step a rollout, 2 threads": Loop("subproc", True, 2, 1),
 }
+
+
+def loop_settings(hyperparams: dict[str, Any], loop: Loop) -> dict[str, Any]:
+    """:return: An entry's hyperparameters in a loop: its overlap, and its rollout length at the same updates per env step"""
+    settings = {**hyperparams, "step_envs_while_training": loop.overlap}
+    if loop.rollout_steps is not None:
+        train_freq, gradient_steps = hyperparams.get("train_freq", 1), hyperparams.get("gradient_steps", 1)
+        if (gradient_steps * loop.rollout_steps) % train_freq:
+            raise ValueError(
+                f"{loop.rollout_steps} env steps a rollout cannot keep {gradient_steps} updates per {train_freq} steps."
+            )
+        settings.update(train_freq=loop.rollout_steps, gradient_steps=gradient_steps * loop.rollout_steps // train_freq)
+    return settings
 
 
 def collection_loops(
@@ -233,19 +264,19 @@ def collection_loops(
     """
     _, hyperparams, env_settings = run_settings(env_id, overrides=overrides)
     models = {}
-    for name, (vec_env_class, overlap, _) in LOOPS.items():
-        env_kwargs = {"normalize": False, **env_settings, "vec_env_class": vec_env_class}
+    for name, loop in LOOPS.items():
+        env_kwargs = {"normalize": False, **env_settings, "vec_env_class": loop.vec_env_class}
         env, _ = make_envs(env_id, gamma=hyperparams.get("gamma", 0.99), seed=0, **env_kwargs)
-        settings = {**hyperparams, "buffer_size": 200_000, "step_envs_while_training": overlap}
+        settings = {**loop_settings(hyperparams, loop), "buffer_size": 200_000}
         models[name] = ContrastiveRL("MultiInputPolicy", env, seed=0, device="cpu", **settings)
     threads = th.get_num_threads()
     seconds = dict.fromkeys(models, 0.0)
     for name, model in models.items():
-        th.set_num_threads(LOOPS[name][2])
+        th.set_num_threads(LOOPS[name].threads)
         model.learn(model.learning_starts + warm_up)
     for _ in range(rounds):
         for name, model in models.items():
-            th.set_num_threads(LOOPS[name][2])
+            th.set_num_threads(LOOPS[name].threads)
             start = time.perf_counter()
             model.learn(steps // rounds, reset_num_timesteps=False)
             seconds[name] += time.perf_counter() - start

@@ -215,7 +215,7 @@ SUITES = {
             "contrastive_rl_gamma_0_9",
             "contrastive_rl_layer_norm",
             "contrastive_rl_residual_5x256",
-            "contrastive_rl_step_envs_while_training",
+            "contrastive_rl_overlapped_loop",
         ],
         seeds=[0, 1],
     ),

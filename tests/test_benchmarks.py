@@ -315,6 +315,17 @@ def test_speed_times_each_collection_loop_on_the_same_entry():
     assert next(iter(loops.values()))["ratio"] == 1.0
 
 
+def test_a_loop_of_shorter_rollouts_keeps_the_updates_per_env_step():
+    from benchmarks.speed import Loop, loop_settings
+
+    entry = {"train_freq": 16, "gradient_steps": 32, "batch_size": 256}
+    short = loop_settings(entry, Loop("subproc", True, 1, rollout_steps=1))
+    assert short == {**entry, "train_freq": 1, "gradient_steps": 2, "step_envs_while_training": True}
+    assert loop_settings(entry, Loop("dummy", False, 1)) == {**entry, "step_envs_while_training": False}
+    with pytest.raises(ValueError, match="cannot keep 8 updates per 16 steps"):
+        loop_settings({"train_freq": 16, "gradient_steps": 8}, Loop("subproc", True, 1, rollout_steps=1))
+
+
 @pytest.mark.slow
 def test_the_profile_splits_an_env_step_into_parts_none_counted_twice():
     from benchmarks.speed import PROFILE_PARTS, profile_entry
