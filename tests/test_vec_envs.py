@@ -101,6 +101,13 @@ def test_three_envs_through_sb3s_collection_loop():
     assert stats.chisquare(observed[1:], uniform[1:]).pvalue < 1e-12, "the same counts reject uniform future goals"
 
 
+def test_envs_stepping_while_training_in_this_process_say_that_nothing_overlaps():
+    vec_env = DummyVecEnv([lambda uid=uid: TaggedEnv(uid, end_prob=0.1) for uid in range(2)])
+    model = ContrastiveRL("MultiInputPolicy", vec_env, **FAST, step_envs_while_training=True, seed=0)
+    with pytest.warns(UserWarning, match="overlaps nothing with a DummyVecEnv"):
+        model.learn(8)
+
+
 @pytest.mark.parametrize("vec_env_class", [DummyVecEnv, SubprocVecEnv])
 def test_envs_step_while_the_algorithm_trains_and_every_episode_stays_whole(vec_env_class, tmp_path):
     vec_env = vec_env_class([lambda uid=uid: TaggedEnv(uid, end_prob=0.1) for uid in range(2)])

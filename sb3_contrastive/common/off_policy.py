@@ -3,6 +3,7 @@
 import io
 import pathlib
 import time
+import warnings
 from typing import Any, TypeVar
 
 import numpy as np
@@ -17,7 +18,7 @@ from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
 from stable_baselines3.common.utils import configure_logger
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 from sb3_contrastive.common.augmentations import random_shift
@@ -261,6 +262,12 @@ class GoalOffPolicyAlgorithm(OffPolicyAlgorithm):
         """
         if self.step_envs_while_training and (self._sender is None or self._sender.venv is not env):
             assert self._step_in_flight is None
+            if isinstance(env.unwrapped, DummyVecEnv):
+                warnings.warn(
+                    "step_envs_while_training overlaps nothing with a DummyVecEnv, whose envs step in this process when "
+                    "their step is collected: give the model a SubprocVecEnv (rl-zoo: --vec-env subproc).",
+                    stacklevel=2,
+                )
             self._sender = StepInFlight(env)
         rollout = super().collect_rollouts(
             self._sender if self.step_envs_while_training else env,
