@@ -142,7 +142,10 @@ FAMILIES: dict[str, tuple[Comparison, ...]] = {
             "her_baselines/FetchPush-v4",
             ("SAC + HER as SB3's maintainers configure it, batch 1024, 1 update per 8 env steps",
              "sac_her_batch_1024_utd_1_8", True, "her_baselines"),
-            ("TQC + HER, rl-zoo's entry scaled to this CPU", "tqc_her_cpu", True, "her_baselines")),
+            ("TQC + HER, rl-zoo's entry scaled to this CPU, batch 512, 1 update per 8 env steps", "tqc_her_cpu", True,
+             "her_baselines"),
+            ("TQC + HER scaled to this CPU, batch 256, 1 update per 2 env steps", "tqc_her_cpu_utd_1_2", True,
+             "her_baselines")),
             cited=(Cited("TQC + HER, rl-zoo's published FetchPush-v1 agent (batch 512 x [512] * 3, one update per env step)",
                          "rl_zoo_tqc_her_FetchPush-v1", (250_000, 1_000_000), "her_baselines"),)),
         Comparison("FetchPush-v4", "60 minutes of training", "fetch_push_60", _runs(
@@ -151,7 +154,8 @@ FAMILIES: dict[str, tuple[Comparison, ...]] = {
             ("TD3 + HER, 1 update per 8 env steps", "td3_her_utd_1_8", True, None, True))),
         Comparison("SawyerPushStateGoal-v0 (the paper code's 7-d goal)", "1M env steps (the paper's)", "sawyer_push_1m", _runs(
             "sawyer_push_1m/sb3_contrastive_SawyerPushStateGoal-v0", ENTRY,
-            (SMALL_SAC, "sac_her_8envs_utd_1_8_sawyer", True, None, True))),
+            (SMALL_SAC, "sac_her_8envs_utd_1_8_sawyer", True, None, True),
+            ("TQC + HER, rl-zoo's entry scaled to this CPU, batch 512, 1 update per 8 env steps", "tqc_her_cpu", True))),
         _against_her("hard_tasks", "SawyerPush-v0", "25 minutes of training", "hard_tasks"),
         _against_her("hard_tasks", "SawyerBin-v0", "25 minutes of training", "hard_tasks"),
     ),
@@ -306,7 +310,7 @@ def cited_sentences() -> list[str]:
 def headline_table(link: str) -> list[str]:
     """:return: One row per comparison: our first agent beside the SB3 agent with the best final-step success"""
     columns = ["task", "budget", "seeds", "ContrastiveRL any-step", "ContrastiveRL final-step", "best SB3 agent",
-               "its final-step", "page"]  # fmt: skip
+               "its final-step", "its env steps", "page"]  # fmt: skip
     rows = []
     for comparisons in FAMILIES.values():
         for comparison in comparisons:
@@ -317,7 +321,7 @@ def headline_table(link: str) -> list[str]:
             best = max(theirs, key=lambda cells: cells["final_step_value"])
             page = f"[{comparison.page}]({link}experiments/{comparison.page}.md)"
             rows.append([comparison.task, comparison.budget, ours["seeds"], ours["any-step"], ours["final-step"],
-                         best["agent"], best["final-step"], page])  # fmt: skip
+                         best["agent"], best["final-step"], best["env steps"], page])  # fmt: skip
     return _table(columns, rows)
 
 

@@ -82,7 +82,7 @@ def test_the_headline_sets_the_best_sb3_agent_beside_ours(tmp_path, monkeypatch)
     comparisons = (report.Comparison("Task-v0", "250k", "page", runs), only_normalised)
     monkeypatch.setattr(report, "FAMILIES", {"family": comparisons})
     assert report.headline_table("")[2:] == [
-        "| Task-v0 | 250k | 1 | 0.60 | 0.30 | strong | 0.90 | [page](experiments/page.md) |"
+        "| Task-v0 | 250k | 1 | 0.60 | 0.30 | strong | 0.90 | 250k | [page](experiments/page.md) |"
     ]
     assert report.left_out_of_headline() == ["Other-v0 (250k)"]
     assert report.run_cells(normalised)["agent"] == "normalised, rewards normalised"
