@@ -248,10 +248,15 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
         "contrastive_rl",
         {"policy_kwargs": {"net_arch": [256] * 5, "residual_block_size": 2, "layer_norm": True, "activation_fn": nn.SiLU}},
     ),
-    # The entry on the overlapped loop: its envs in worker processes, stepping while the learner trains (the actions
-    # chosen before the training phase, as in an actor-learner split), one vectorised env step and 2 updates a rollout
-    # (the entry's updates per env step, every env step in flight while updates run): the fast loop's learning,
-    # checked against the entry's curve (benchmarks/experiments/speed.md).
+    # The entry on the overlapped loops: its envs in worker processes, stepping while the learner trains (the actions
+    # chosen before the training phase, as in an actor-learner split), with the entry's rollouts (the first env step
+    # of 16 in flight: 1.34x alone at 2 torch threads) or one vectorised env step and 2 updates a rollout (the entry's
+    # updates per env step, every env step in flight: 1.25x beside another run); their learning, checked against the
+    # entry's curve (benchmarks/experiments/speed.md).
+    "contrastive_rl_step_envs_while_training": (
+        "contrastive_rl",
+        {"step_envs_while_training": True, "vec_env_class": "subproc"},
+    ),
     "contrastive_rl_overlapped_loop": (
         "contrastive_rl",
         {"step_envs_while_training": True, "vec_env_class": "subproc", "train_freq": 1, "gradient_steps": 2},

@@ -202,7 +202,8 @@ SUITES = {
     ),
     # Push, and hold it there: the FetchPush entry and one change at a time, at 250k env steps on two
     # seeds; time at goal and final-step success first, any-step and the block's final distance beside them. The
-    # last agent is the entry on the overlapped loop (envs stepping while the learner trains), whose curve must match.
+    # last two agents are the entry on the overlapped loops (envs stepping while the learner trains), whose curves
+    # must match the entry's.
     "push_hold": Suite(
         tasks={
             "FetchPush-v4": Task(250_000, 25_000, checkpoint_freq=25_000, milestones=(100_000, 150_000, 250_000)),
@@ -215,6 +216,7 @@ SUITES = {
             "contrastive_rl_gamma_0_9",
             "contrastive_rl_layer_norm",
             "contrastive_rl_residual_5x256",
+            "contrastive_rl_step_envs_while_training",
             "contrastive_rl_overlapped_loop",
         ],
         seeds=[0, 1],
