@@ -113,6 +113,7 @@ ENTRY = ("ContrastiveRL, the yaml entry", "contrastive_rl")
 DEFAULTS = ("ContrastiveRL, package defaults (the paper's NCE)", "contrastive_rl")
 REACH_ENTRY = "ContrastiveRL, the yaml entry (JAXGCRL at gamma 0.9)"
 SMALL_SAC = "SAC + HER, batch 256, 1 update per 8 env steps"
+CPU_TQC = "TQC + HER, rl-zoo's entry scaled to this CPU, no VecNormalize, batch 512, 1 update per 8 env steps"
 
 
 def _reach(env_id: str, folder: str, budget: str) -> Comparison:
@@ -142,9 +143,9 @@ FAMILIES: dict[str, tuple[Comparison, ...]] = {
             "her_baselines/FetchPush-v4",
             ("SAC + HER as SB3's maintainers configure it, batch 1024, 1 update per 8 env steps",
              "sac_her_batch_1024_utd_1_8", True, "her_baselines"),
-            ("TQC + HER, rl-zoo's entry scaled to this CPU, batch 512, 1 update per 8 env steps", "tqc_her_cpu", True,
+            (CPU_TQC, "tqc_her_cpu", True,
              "her_baselines"),
-            ("TQC + HER scaled to this CPU, batch 256, 1 update per 2 env steps", "tqc_her_cpu_utd_1_2", True,
+            ("TQC + HER scaled to this CPU, no VecNormalize, batch 256, 1 update per 2 env steps", "tqc_her_cpu_utd_1_2", True,
              "her_baselines")),
             cited=(Cited("TQC + HER, rl-zoo's published FetchPush-v1 agent (batch 512 x [512] * 3, one update per env step)",
                          "rl_zoo_tqc_her_FetchPush-v1", (250_000, 1_000_000), "her_baselines"),)),
@@ -155,7 +156,7 @@ FAMILIES: dict[str, tuple[Comparison, ...]] = {
         Comparison("SawyerPushStateGoal-v0 (the paper code's 7-d goal)", "1M env steps (the paper's)", "sawyer_push_1m", _runs(
             "sawyer_push_1m/sb3_contrastive_SawyerPushStateGoal-v0", ENTRY,
             (SMALL_SAC, "sac_her_8envs_utd_1_8_sawyer", True, None, True),
-            ("TQC + HER, rl-zoo's entry scaled to this CPU, batch 512, 1 update per 8 env steps", "tqc_her_cpu", True))),
+            (CPU_TQC, "tqc_her_cpu", True))),
         _against_her("hard_tasks", "SawyerPush-v0", "25 minutes of training", "hard_tasks"),
         _against_her("hard_tasks", "SawyerBin-v0", "25 minutes of training", "hard_tasks"),
     ),
