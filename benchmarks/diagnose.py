@@ -3,8 +3,10 @@ Diagnose a trained goal-reaching agent on held-out episodes: where the object go
 it, and, for ContrastiveRL, how well the critic tells each state's future goals from other goals.
 
     python -m benchmarks.diagnose --run DIR [--model ZIP] [--episodes 50] [--seed 10000] [--group 16] [--out FILE]
+        [--set KEY=VALUE ...]
 
-``DIR`` is a ``train_eval`` run folder: its ``run.json`` gives the env, the agent and the overrides, and its
+``DIR`` is a ``train_eval`` run folder: its ``run.json`` gives the env, the agent and the overrides (``--set`` replaces
+some in the held-out episodes, e.g. ``env_wrapper`` to act under another commanded goal), and its
 ``vecnormalize.pkl`` is used where there is one. The episodes are deterministic, from resets (``--seed``) that
 neither training nor evaluation used. Writes ``DIR/diagnosis.json`` (or ``--out``) and prints it.
 
@@ -243,6 +245,7 @@ def diagnose(
     reach_radius: float = 0.05,
     n_batches: int = 20,
     group: int = 16,
+    overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """
     :param run: A ``train_eval`` run folder
@@ -254,10 +257,12 @@ def diagnose(
     :param reach_radius: Gripper-to-object distance (m) that counts as reaching the object
     :param n_batches: Batches per critic score
     :param group: Transitions of each episode in the grouped batches' scores
+    :param overrides: Settings replacing the run's own in the held-out episodes (``train_eval``'s ``--set``), e.g. another
+        ``env_wrapper`` to act under another commanded goal
     :return: The diagnosis (also what ``main`` writes)
     """
     args = make_parser().parse_args(recorded_argv(run))
-    _, hyperparams, env_settings = run_settings(args.env, args.algo, parse_overrides(args.set))
+    _, hyperparams, env_settings = run_settings(args.env, args.algo, {**parse_overrides(args.set), **(overrides or {})})
     env_settings = {**env_settings, "n_envs": 1, "vec_env_class": "dummy"}
     _, eval_env = make_envs(args.env, gamma=hyperparams.get("gamma", 0.99), seed=seed, **{"normalize": False, **env_settings})
     normalizer = None
@@ -286,6 +291,7 @@ def diagnose(
         "steps": model.num_timesteps,
         "episodes": n_episodes,
         "seed": seed,
+        "overrides": overrides or {},
         "success_any": float(np.mean([s.any() for s in successes])),
         "success_final": float(np.mean([s[-1] for s in successes])),
         "time_at_goal": float(np.mean([s.mean() for s in successes])),
@@ -341,6 +347,9 @@ def main() -> None:
     parser.add_argument("--reach-radius", type=float, default=0.05)
     parser.add_argument("--batches", type=int, default=20, help="batches per critic score")
     parser.add_argument("--group", type=int, default=16, help="transitions per episode in the grouped batches")
+    parser.add_argument(
+        "--set", nargs="*", default=[], metavar="KEY=VALUE", help="settings replacing the run's in the held-out episodes"
+    )
     parser.add_argument("--out", type=Path, default=None, help="default: RUN/diagnosis.json")
     args = parser.parse_args()
     if (args.gripper is None) != (args.object is None):
@@ -348,7 +357,17 @@ def main() -> None:
     if args.group < 1:
         parser.error(f"--group {args.group} is not a number of transitions per episode: give 1 or more, e.g. 16")
     layout = None if args.gripper is None else (args.gripper, args.object)
-    diagnosis = diagnose(args.run, args.model, args.episodes, args.seed, layout, args.reach_radius, args.batches, args.group)
+    diagnosis = diagnose(
+        args.run,
+        args.model,
+        args.episodes,
+        args.seed,
+        layout,
+        args.reach_radius,
+        args.batches,
+        args.group,
+        parse_overrides(args.set),
+    )
     out = args.out or args.run / "diagnosis.json"
     out.write_text(json.dumps(diagnosis, indent=2))
     print(json.dumps(diagnosis, indent=2))

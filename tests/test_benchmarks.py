@@ -532,6 +532,12 @@ def test_diagnose_scores_a_run_on_held_out_episodes_and_its_training_buffer(tmp_
         assert np.isclose(scores["logit_gap"], scores["logits_pos"] - scores["logits_neg"])
         assert 0.0 <= scores["binary_accuracy"] <= 1.0 and 0.0 <= scores["categorical_accuracy"] <= 1.0
     assert critic["training_buffer_checkpoint"].endswith(f"step_{summary['steps']}"), "the finished run's buffer"
+    # Overrides reach the held-out episodes' env, over the run's own settings.
+    wrapper = "sb3_contrastive.envs.state_goals.FetchStateGoal"
+    with pytest.raises(ValueError, match="Unknown gripper goal 'above'"):
+        diagnose(run, n_episodes=1, overrides={"env_wrapper": {wrapper: {"gripper": "above"}}})
+    held = diagnose(run, n_episodes=3, n_batches=2, group=8, overrides={"env_wrapper": {wrapper: {"hold": True}}})
+    assert held["overrides"] == {"env_wrapper": {wrapper: {"hold": True}}} and diagnosis["overrides"] == {}
 
 
 # SB3's HER agents: the algorithms whose entries are in benchmarks/baselines/.

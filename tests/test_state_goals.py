@@ -75,6 +75,49 @@ def test_fetch_gripper_behind_goal_commands_the_gripper_short_of_the_target_on_t
     )
 
 
+def test_fetch_hold_goal_commands_the_gripper_where_it_is_exactly_while_the_block_is_at_its_target():
+    wrapped = FetchStateGoal(gym.make("FetchPush-v4"), hold=True)
+    paper = FetchStateGoal(gym.make("FetchPush-v4"))
+    obs, _ = wrapped.reset(seed=0)
+    assert np.linalg.norm(obs["observation"][3:6] - wrapped.unwrapped.goal) > 0.05, "the block starts away from its target"
+    np.testing.assert_array_equal(obs["desired_goal"], paper.reset(seed=0)[0]["desired_goal"])  # the paper's goal there
+    # The target put 2 cm from the block, then 10 cm from where the block is at step 20.
+    wrapped.unwrapped.goal = obs["observation"][3:6] + np.array([0.02, 0.0, 0.0])
+    wrapped.action_space.seed(0)
+    held = []
+    for step in range(40):
+        if step == 20:
+            wrapped.unwrapped.goal = obs["observation"][3:6] + np.array([0.0, 0.1, 0.0])
+        obs, _, _, _, info = wrapped.step(wrapped.action_space.sample())
+        state, goal, target = obs["observation"], obs["desired_goal"], wrapped.unwrapped.goal
+        np.testing.assert_array_equal(goal[3:6], target)
+        assert not goal[9:].any()
+        at_goal = bool(info["is_success"])
+        held.append(at_goal)
+        # At the target (the env's success, exactly): the gripper commanded where it is; elsewhere onto the target.
+        np.testing.assert_array_equal(goal[0:3], state[0:3] if at_goal else target)
+        np.testing.assert_array_equal(goal[6:9], state[6:9] if at_goal else np.zeros(3))
+        assert wrapped.compute_reward(obs["achieved_goal"], goal, None) == (0.0 if at_goal else -1.0)
+    assert any(held) and not all(held), "the rollout is at the target and away from it"
+    for gripper in ("free", "target"):
+        with pytest.raises(ValueError, match=r"hold=True .* needs an object task"):
+            FetchStateGoal(gym.make("FetchReach-v4" if gripper == "target" else "FetchPush-v4"), gripper=gripper, hold=True)
+
+
+def test_fetch_hold_goal_with_the_gripper_behind_holds_it_where_it_is_at_the_target():
+    wrapped = FetchStateGoal(gym.make("FetchPush-v4"), gripper="behind", hold=True)
+    obs, _ = wrapped.reset(seed=1)
+    behind = obs["desired_goal"][0:3].copy()
+    np.testing.assert_allclose(
+        behind, FetchStateGoal(gym.make("FetchPush-v4"), gripper="behind").reset(seed=1)[0]["desired_goal"][0:3]
+    )
+    wrapped.unwrapped.goal = obs["observation"][3:6].copy()
+    obs, _, _, _, info = wrapped.step(np.zeros(4))
+    assert info["is_success"]
+    np.testing.assert_array_equal(obs["desired_goal"][0:3], obs["observation"][0:3])
+    np.testing.assert_array_equal(obs["desired_goal"][6:9], obs["observation"][6:9])
+
+
 def test_fetch_reach_goal_stays_the_gripper():
     obs, _ = FetchStateGoal(gym.make("FetchReach-v4")).reset(seed=0)
     plain, _ = gym.make("FetchReach-v4").reset(seed=0)

@@ -128,12 +128,25 @@ class FetchStateGoal(StateGoalWrapper):
         whole state, the gripper commanded ``behind_distance`` short of the target on the line from the object's
         start to it, where a gripper that pushed the object there stops, and the offset to the object to match)
     :param behind_distance: With ``gripper="behind"``: how far short of the target the gripper is commanded (m)
+    :param hold: Once the object is within ``distance_threshold`` of its target (the env's success), command the
+        gripper where it is: the goal's gripper slots and its gripper-to-object offset take the state's, so that the
+        commanded state is the one the arm is in with the object at its target and staying there is what reaches it.
+        Off (the paper's goal, fixed for the episode), a gripper commanded onto the target pushes the object on when it
+        gets there (``benchmarks/experiments/push_hold.md``). Needs an object task and a goal with the gripper's slots.
     """
 
-    def __init__(self, env: gym.Env, gripper: str = "target", behind_distance: float = FETCH_BEHIND_DISTANCE):
+    def __init__(
+        self, env: gym.Env, gripper: str = "target", behind_distance: float = FETCH_BEHIND_DISTANCE, hold: bool = False
+    ):
         if gripper not in FETCH_GRIPPER_GOALS:
             raise ValueError(f"Unknown gripper goal {gripper!r}: choose one of {FETCH_GRIPPER_GOALS}.")
         state_dim = env.observation_space["observation"].shape[0]  # type: ignore[index]
+        if hold and (state_dim == FETCH_REACH_DIM or gripper == "free"):
+            raise ValueError(
+                "hold=True commands the gripper where it is once the object is at its target: it needs an object task "
+                f"(push, slide, pick and place) and a goal with the gripper's slots, not gripper={gripper!r} on a "
+                f"{state_dim}-d state."
+            )
         if state_dim == FETCH_REACH_DIM:
             super().__init__(env, FETCH_GRIPPER, [FETCH_GRIPPER], FETCH_GRIPPER)
         elif gripper in ("target", "behind"):
@@ -145,6 +158,7 @@ class FetchStateGoal(StateGoalWrapper):
             super().__init__(env, kept, [object_slot], object_slot)
         self.gripper = gripper
         self.behind_distance = behind_distance
+        self.hold = hold
         self._push_direction: np.ndarray | None = None  # the episode's, from the object's start to the target (xy)
 
     def reset(self, **kwargs: Any) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -153,15 +167,18 @@ class FetchStateGoal(StateGoalWrapper):
 
     def observation(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         goals = super().observation(observation)
-        if self.gripper != "behind" or observation["observation"].shape[0] == FETCH_REACH_DIM:
-            return goals
-        if self._push_direction is None:
-            offset = observation["desired_goal"] - observation["observation"][FETCH_OBJECT]
-            offset[2] = 0.0
-            self._push_direction = offset / max(float(np.linalg.norm(offset)), 1e-6)
-        behind = self.behind_distance * self._push_direction
-        goals["desired_goal"][FETCH_GRIPPER] = observation["desired_goal"] - behind
-        goals["desired_goal"][FETCH_OBJECT_OFFSET] = behind  # the object's position minus the gripper's
+        state, target = observation["observation"], observation["desired_goal"]
+        if self.gripper == "behind" and state.shape[0] != FETCH_REACH_DIM:
+            if self._push_direction is None:
+                offset = target - state[FETCH_OBJECT]
+                offset[2] = 0.0
+                self._push_direction = offset / max(float(np.linalg.norm(offset)), 1e-6)
+            behind = self.behind_distance * self._push_direction
+            goals["desired_goal"][FETCH_GRIPPER] = target - behind
+            goals["desired_goal"][FETCH_OBJECT_OFFSET] = behind  # the object's position minus the gripper's
+        if self.hold and np.linalg.norm(state[FETCH_OBJECT] - target) < self.distance_threshold:
+            goals["desired_goal"][FETCH_GRIPPER] = state[FETCH_GRIPPER]
+            goals["desired_goal"][FETCH_OBJECT_OFFSET] = state[FETCH_OBJECT_OFFSET]
         return goals
 
 
