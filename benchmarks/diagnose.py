@@ -46,7 +46,7 @@ from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 from benchmarks.hyperparams import ALGORITHMS
-from benchmarks.train_eval import make_envs, make_parser, parse_overrides, recorded_argv, run_settings
+from benchmarks.train_eval import make_envs, make_parser, parse_overrides, recorded_argv, recorded_entry, run_settings
 from sb3_contrastive.common.buffers import EpisodicGoalBuffer
 from sb3_contrastive.common.checkpoints import latest_checkpoint
 from sb3_contrastive.common.datasets import Episode, collect_episodes
@@ -262,7 +262,8 @@ def diagnose(
     :return: The diagnosis (also what ``main`` writes)
     """
     args = make_parser().parse_args(recorded_argv(run))
-    _, hyperparams, env_settings = run_settings(args.env, args.algo, {**parse_overrides(args.set), **(overrides or {})})
+    settings = {**parse_overrides(args.set), **(overrides or {})}
+    _, hyperparams, env_settings = run_settings(args.env, args.algo, settings, recorded_entry(run))
     env_settings = {**env_settings, "n_envs": 1, "vec_env_class": "dummy"}
     _, eval_env = make_envs(args.env, gamma=hyperparams.get("gamma", 0.99), seed=seed, **{"normalize": False, **env_settings})
     normalizer = None

@@ -38,19 +38,31 @@ ENV_KEYS = ("normalize", "n_envs", "env_wrapper", "vec_env_class")
 EVALUATED = {"policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs", "normalize"}
 
 
-def load_hyperparams(env_id: str, algo: str = "contrastive_rl") -> tuple[int, dict[str, Any]]:
+def yaml_entry(env_id: str, algo: str = "contrastive_rl") -> dict[str, Any]:
     """
     :param env_id: An env id with an entry in the algorithm's hyperparameter file
     :param algo: A key of ``ALGORITHMS``
-    :return: The entry's ``n_timesteps`` and its algorithm keyword arguments; rl-zoo's ``noise_type`` /
-        ``noise_std`` (see ``make_action_noise``) and the env keys ``ENV_KEYS`` are kept as they are
+    :return: The entry as the yaml file holds it (its strings not evaluated)
     """
     entries = yaml.safe_load(ALGORITHMS[algo][1].read_text())
     if env_id not in entries:
         raise KeyError(
             f"{ALGORITHMS[algo][1].name} has no entry for {env_id}: add one (rl-zoo format) to benchmark {algo} on it."
         )
-    entry = evaluate_strings(entries[env_id])
+    return entries[env_id]
+
+
+def load_hyperparams(
+    env_id: str, algo: str = "contrastive_rl", entry: dict[str, Any] | None = None
+) -> tuple[int, dict[str, Any]]:
+    """
+    :param env_id: An env id with an entry in the algorithm's hyperparameter file
+    :param algo: A key of ``ALGORITHMS``
+    :param entry: The entry to read instead of the file's (``yaml_entry``'s, as a run recorded it)
+    :return: The entry's ``n_timesteps`` and its algorithm keyword arguments; rl-zoo's ``noise_type`` /
+        ``noise_std`` (see ``make_action_noise``) and the env keys ``ENV_KEYS`` are kept as they are
+    """
+    entry = evaluate_strings(yaml_entry(env_id, algo) if entry is None else entry)
     return int(entry["n_timesteps"]), {key: value for key, value in entry.items() if key not in ZOO_ONLY}
 
 

@@ -49,14 +49,22 @@ from stable_baselines3.common.vec_env import (
     sync_envs_normalization,
 )
 
-from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, evaluate_strings, load_hyperparams, make_action_noise, make_wrapper
+from benchmarks.hyperparams import (
+    ALGORITHMS,
+    ENV_KEYS,
+    evaluate_strings,
+    load_hyperparams,
+    make_action_noise,
+    make_wrapper,
+    yaml_entry,
+)
 from sb3_contrastive.common.callbacks import WallClockBudget
 from sb3_contrastive.common.checkpoints import ResumableCheckpoint, latest_checkpoint, load_checkpoint
 from sb3_contrastive.common.evaluation import GoalDistanceInfo, GoalEvalCallback, evaluate_success
 from sb3_contrastive.crl.analysis import transfer_representations
 
 gym.register_envs(gymnasium_robotics)
-RUN_FILE = "run.json"  # the command line of a run, which --resume repeats
+RUN_FILE = "run.json"  # the command line of a run and its yaml entry, which --resume repeats
 VEC_ENV_CLASSES: dict[str, type[VecEnv]] = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}
 
 
@@ -113,16 +121,17 @@ def make_envs(
 
 
 def run_settings(
-    env_id: str, algo: str = "contrastive_rl", overrides: dict[str, Any] | None = None
+    env_id: str, algo: str = "contrastive_rl", overrides: dict[str, Any] | None = None, entry: dict[str, Any] | None = None
 ) -> tuple[int, dict[str, Any], dict[str, Any]]:
     """
     :param env_id: Env with an entry in the algorithm's hyperparameter file
     :param algo: A key of ``benchmarks.hyperparams.ALGORITHMS``
     :param overrides: Hyperparameters replacing the yaml's (``policy_kwargs`` are merged into the yaml's)
+    :param entry: The yaml entry to start from instead of the file's (a run's recorded one, ``recorded_entry``)
     :return: The entry's ``n_timesteps``, the algorithm's keyword arguments, and the env keys (``ENV_KEYS``)
         that ``make_envs`` takes
     """
-    n_timesteps, hyperparams = load_hyperparams(env_id, algo)
+    n_timesteps, hyperparams = load_hyperparams(env_id, algo, entry)
     overrides = evaluate_strings(overrides or {})
     if isinstance(overrides.get("policy_kwargs"), dict):  # merged into the yaml's (net_arch stays unless overridden)
         overrides["policy_kwargs"] = {**hyperparams.get("policy_kwargs", {}), **overrides["policy_kwargs"]}
@@ -146,6 +155,7 @@ def train_eval(
     resume: bool = False,
     session_minutes: float | None = None,
     device: str = "cpu",
+    entry: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """
     :param env_id: Env with an entry in the algorithm's hyperparameter file
@@ -163,10 +173,11 @@ def train_eval(
     :param session_minutes: Wall-clock budget of training in this process; the run stays resumable
         (with ``checkpoint_freq``, the end is checkpointed)
     :param device: Torch device of training (SB3's ``device``; the benchmarks' timings are on the CPU)
+    :param entry: The yaml entry to read instead of the file's (``run_settings``)
     :return: The summary also written to ``summary.json``
     """
     algorithm_class = ALGORITHMS[algo][0]
-    n_timesteps, hyperparams, env_settings = run_settings(env_id, algo, overrides)
+    n_timesteps, hyperparams, env_settings = run_settings(env_id, algo, overrides, entry)
     steps = steps or n_timesteps
     out.mkdir(parents=True, exist_ok=True)
     env, eval_env = make_envs(env_id, gamma=hyperparams.get("gamma", 0.99), seed=seed, **{"normalize": False, **env_settings})
@@ -324,6 +335,14 @@ def recorded_argv(run_dir: Path) -> list[str]:
     return json.loads(run_file.read_text())["argv"]
 
 
+def recorded_entry(run_dir: Path) -> dict[str, Any] | None:
+    """
+    :param run_dir: The ``--out`` folder of a ``train_eval`` run
+    :return: The yaml entry it started with (its ``run.json``), None for a run that recorded none
+    """
+    return json.loads((run_dir / RUN_FILE).read_text()).get("entry")
+
+
 def main(env_id: str | None = None, results_name: str | None = None, description: str | None = None) -> None:
     """
     :param env_id: Default of ``--env`` (required when None)
@@ -332,9 +351,12 @@ def main(env_id: str | None = None, results_name: str | None = None, description
     """
     parser = make_parser(env_id, description)
     args = parser.parse_args()
+    entry = None
     if args.resume is not None:
         session_minutes = args.session_minutes
         sys.argv = [sys.argv[0], *recorded_argv(args.resume)]
+        # The yaml entry the run started with, whatever the file says now: its envs are rebuilt from it.
+        entry = recorded_entry(args.resume)
         args = parser.parse_args(sys.argv[1:])
         # A working period's length is its own process's: --resume does not repeat the recorded one.
         args.out, resume, args.session_minutes = args.out or args.resume, True, session_minutes
@@ -342,9 +364,10 @@ def main(env_id: str | None = None, results_name: str | None = None, description
         parser.error("--env is required (or --resume DIR)")
     else:
         resume = False
+    entry = entry or yaml_entry(args.env, args.algo)
     out = args.out or Path("benchmarks/results") / (results_name or args.env.replace("/", "_")) / f"seed_{args.seed}"
     out.mkdir(parents=True, exist_ok=True)
-    (out / RUN_FILE).write_text(json.dumps({"argv": sys.argv[1:]}))
+    (out / RUN_FILE).write_text(json.dumps({"argv": sys.argv[1:], "entry": entry}))
     summary = train_eval(
         args.env,
         args.seed,
@@ -360,6 +383,7 @@ def main(env_id: str | None = None, results_name: str | None = None, description
         resume,
         args.session_minutes,
         args.device,
+        entry,
     )
     print(
         f"{args.env}: success {summary['success_final']:.2f} (final step), {summary['success_any']:.2f} (any step) over "

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from stable_baselines3.common.save_util import load_from_pkl
 
+from benchmarks.hyperparams import yaml_entry
 from sb3_contrastive.common.checkpoints import latest_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,8 +57,12 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path):
         assert "Resuming" in result.stdout
         return json.loads((out / "summary.json").read_text())
 
+    # The run records the yaml entry it started with, and goes on with it whatever the file says then.
+    recorded = json.loads((out / "run.json").read_text())
+    assert recorded["entry"] == yaml_entry("sb3_contrastive/PointReach-v0")
     # A working period that ends before the budget, checkpointed where it stopped, then one that finishes.
     first = resume("--session-minutes", "0.02")
+    assert json.loads((out / "run.json").read_text()) == recorded, "a resume keeps the command and the entry"
     assert state["num_timesteps"] < first["steps"] < STEPS and not first["complete"], "only the working period ended"
     assert int(latest_checkpoint(out / "checkpoints").name.split("_")[1]) == first["steps"]
     summary = resume()
@@ -72,6 +77,17 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path):
     assert len(summary["curve_train_seconds"]) == len(summary["curve_time_at_goal"]) == len(timesteps)
     # Every evaluation, before and after each resume, on one grid: every 166 steps of the 3 envs.
     assert all(t % (500 // 3 * 3) == 0 for t in timesteps), timesteps
+
+    # The envs of a resumed run are built from its recorded entry, not from the file.
+    (out / "run.json").write_text(json.dumps({**recorded, "entry": {**recorded["entry"], "env_wrapper": "nope.Nope"}}))
+    result = subprocess.run(
+        [sys.executable, "-m", "benchmarks.train_eval", "--resume", str(out)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode != 0 and "env_wrapper 'nope.Nope' is not an importable" in result.stderr
 
     after = load_from_pkl(latest_checkpoint(out / "checkpoints") / "replay_buffer.pkl")
     for env_idx in range(3):
