@@ -125,6 +125,29 @@ def test_success_within_five_centimetres_on_hand_placed_states(task):
     assert np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"]) < 0.01
 
 
+@pytest.mark.parametrize("task", TASKS)
+def test_hold_goal_commands_the_hand_where_it_is_exactly_while_the_object_is_at_the_goal(task):
+    env, paper = SawyerGoalEnv(task, goal="state", hold=True), SawyerGoalEnv(task, goal="state")
+    xy = np.array([0.0, 0.7]) if task == "push" else np.array([0.12, 0.7])
+    start = env.reset(options={"object": xy})[1]["achieved_position"]
+    for offset in (0.0, 0.04, 0.06, 0.2):
+        options = {"object": xy, "goal": start + np.array([offset, 0.0, 0.0])}
+        obs, info = env.reset(options=options)
+        np.testing.assert_array_equal(obs["observation"], paper.reset(options=options)[0]["observation"])
+        for _ in range(3):
+            state, goal = obs["observation"], obs["desired_goal"]
+            np.testing.assert_array_equal(goal[4:7], env._goal)
+            if info["is_success"]:  # the hand and the gripper where they are
+                np.testing.assert_array_equal(goal[:4], state[:4])
+            else:  # the paper's: the hand at the target, the gripper at its commanded opening
+                np.testing.assert_array_equal(goal[:4], paper._obs()["desired_goal"][:4])
+            assert info["is_success"] == (offset < 0.05)
+            obs, _, _, _, info = env.step(np.zeros(4, dtype=np.float32))
+    for kwargs in ({"goal": "object"}, {"goal": "state", "goal_dims": 4}):
+        with pytest.raises(ValueError, match="hold=True commands the hand"):
+            SawyerGoalEnv(task, hold=True, **kwargs)
+
+
 def test_compute_reward_batch_equals_per_sample_state_and_image():
     env = SawyerGoalEnv("push")
     rng = np.random.default_rng(0)

@@ -84,6 +84,9 @@ class SawyerGoalEnv(gym.Env):
     :param image_size: Side of the images, in pixels
     :param distance_threshold: Success radius, in metres (5 cm in the paper)
     :param render_mode: ``"rgb_array"`` (the camera of the images) or None
+    :param hold: With ``goal="state"`` (the whole 7-d goal): once the object is within ``distance_threshold`` of the
+        goal, command the hand and the gripper where they are, so that staying there reaches the goal (off: the
+        paper's, the hand commanded onto the target); ``FetchStateGoal``'s ``hold`` on Fetch
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 80}  # noqa: RUF012
@@ -98,6 +101,7 @@ class SawyerGoalEnv(gym.Env):
         image_size: int = 64,
         distance_threshold: float = 0.05,
         render_mode: str | None = None,
+        hold: bool = False,
     ):
         if task not in TASKS:
             raise ValueError(f"Unknown task {task!r}: expected one of {sorted(TASKS)}.")
@@ -107,6 +111,11 @@ class SawyerGoalEnv(gym.Env):
             raise ValueError(
                 f"goal_dims cuts goal='state' to its first 1 to {STATE_GOAL_DIM} entries, got {goal_dims} with goal={goal!r}."
             )
+        if hold and (goal != "state" or goal_dims is not None):
+            raise ValueError(
+                "hold=True commands the hand where it is once the object is at the goal: it needs goal='state' with the "
+                f"whole 7-d goal, not goal={goal!r} with goal_dims={goal_dims}."
+            )
         from metaworld.env_dict import ALL_V3_ENVIRONMENTS  # imported here: it registers its own envs
 
         self.task = task
@@ -115,6 +124,7 @@ class SawyerGoalEnv(gym.Env):
             raise ValueError(f"Unknown bin_goals {bin_goals!r}: expected 'table' or 'air'.")
         self.goal = goal
         self.goal_dims = goal_dims
+        self.hold = hold
         # The goal entries that decide success (GoalDistanceInfo measures the distance over them).
         self.success_slot = STATE_GOAL_OBJECT if goal == "state" and goal_dims is None else slice(None)
         self.bin_goals = bin_goals
@@ -176,6 +186,8 @@ class SawyerGoalEnv(gym.Env):
         if self.goal == "state":
             state = self._state()
             commanded = [self._goal + COMMANDED_HAND_OFFSET[self.task], [COMMANDED_GRIPPER[self.task]], self._goal]
+            if self.hold and np.linalg.norm(state[STATE_GOAL_OBJECT] - self._goal) < self.distance_threshold:
+                commanded[:2] = [state[:3], state[3:4]]  # the hand and the gripper where they are
             size = self.goal_dims or STATE_GOAL_DIM
             return {"observation": state, "achieved_goal": state[:size], "desired_goal": np.concatenate(commanded)[:size]}
         return {"observation": self._state(), "achieved_goal": self.object_position(), "desired_goal": self._goal.copy()}
