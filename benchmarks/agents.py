@@ -242,11 +242,13 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
         for gripper in ("free", "behind")
     },
     # The paper's goal until the block is at its target, then the gripper commanded where it is (FetchStateGoal's
-    # hold): the paper's gripper slots on the target make a gripper that got the block there push it on.
+    # hold): the paper's gripper slots on the target make a gripper that got the block there push it on. The rung
+    # that measured it, since shipped in the Fetch entries; and the entry as it was before, with the paper's goal.
     "contrastive_rl_hold_goal": (
         "contrastive_rl",
         {"env_wrapper": {"sb3_contrastive.envs.state_goals.FetchStateGoal": {"hold": True}}},
     ),
+    "contrastive_rl_paper_goal": ("contrastive_rl", {"env_wrapper": "sb3_contrastive.envs.state_goals.FetchStateGoal"}),
     # Deeper towers of the 1000-layer networks' kind (residual blocks, layer norm, SiLU), at the depth these cores
     # afford: 5 layers of 256 in 2 residual blocks of 2 cost 3.0x the entry's gradient step, 9 layers 5.9x (the
     # entry's [256, 256] with layer norm 1.07x; ratios measured side by side at one thread, beside other jobs).

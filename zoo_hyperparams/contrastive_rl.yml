@@ -34,8 +34,15 @@ FetchPush-v4:
   monitor_kwargs: "dict(info_keywords=('is_success',))"
   # The paper code's goal: the whole 25-d state, the commanded goal holding the target at the gripper's
   # and at the block's slots (the block-only goal stays at the zero-action rate:
-  # benchmarks/experiments/fetch_push_goals.md).
-  env_wrapper: sb3_contrastive.envs.state_goals.FetchStateGoal
+  # benchmarks/experiments/fetch_push_goals.md). With hold, once the block is at its target the goal commands the
+  # gripper where it is: under the paper's goal the gripper pushes the block on (22 of 26 blocks that reached the
+  # goal left it, against 5 of 26 with hold, same models and episodes); trained with hold, final-step success 0.10
+  # and time at goal 0.09 over the 100k-250k evaluations (seed 0), against 0.02-0.04 and 0.04 for the paper's goal
+  # (seeds 0 and 1), any-step 0.13 against 0.14-0.28 (benchmarks/experiments/push_hold.md). The paper's goal:
+  # env_wrapper: sb3_contrastive.envs.state_goals.FetchStateGoal (hold off, the runs before this change).
+  env_wrapper:
+    - sb3_contrastive.envs.state_goals.FetchStateGoal:
+        hold: True
   # For a CPU box: 4 envs and 32 updates per 64 env steps (update-to-data ratio 1/2) instead of the paper's 1
   # update per env step: 1/4 (4 or 8 envs) is level per minute and behind per env step, 1/8 (4 or 8 envs) and 8 envs
   # at 1/2 behind on both (benchmarks/experiments/data_axis.md).
@@ -43,19 +50,24 @@ FetchPush-v4:
   train_freq: 16
   gradient_steps: 32
 
-# Slide and pick-and-place take push's goal choice, the whole state (the block-only goal stays at the zero-action
-# rate on push: benchmarks/experiments/fetch_push_goals.md); not measured on these two tasks.
+# Slide and pick-and-place take push's goal choice, the whole state with hold (the block-only goal stays at the
+# zero-action rate on push, and hold keeps the blocks that reach the goal there: benchmarks/experiments/
+# fetch_push_goals.md, push_hold.md); not measured on these two tasks.
 FetchSlide-v4:
   n_timesteps: !!float 1e6
   policy: 'MultiInputPolicy'
   monitor_kwargs: "dict(info_keywords=('is_success',))"
-  env_wrapper: sb3_contrastive.envs.state_goals.FetchStateGoal
+  env_wrapper:
+    - sb3_contrastive.envs.state_goals.FetchStateGoal:
+        hold: True
 
 FetchPickAndPlace-v4:
   n_timesteps: !!float 1e6
   policy: 'MultiInputPolicy'
   monitor_kwargs: "dict(info_keywords=('is_success',))"
-  env_wrapper: sb3_contrastive.envs.state_goals.FetchStateGoal
+  env_wrapper:
+    - sb3_contrastive.envs.state_goals.FetchStateGoal:
+        hold: True
 
 # Image Fetch (64x64 camera images; the goal is an image of the scene at the goal). Image-task settings
 # of Table 2: train-collect interval 64 and a learned entropy coefficient, towards the paper code's target
