@@ -4,6 +4,7 @@ Train one agent on one goal env with its rl-zoo hyperparameters (plus overrides)
     python -m benchmarks.train_eval --env FetchPush-v4 [--algo contrastive_rl] [--seed 0] [--steps N] \
         [--set loss='"cpc"' n_envs=4] [--max-minutes M] [--checkpoint-freq N] [--session-minutes M] [--out DIR]
     python -m benchmarks.train_eval --resume DIR [--session-minutes M]   # goes on from the last checkpoint
+    python -m benchmarks.train_eval --resume DIR --steps 1000000         # ... to a new budget
 
 ``--max-minutes`` is the training budget of the whole run; ``--session-minutes`` stops this process after M
 minutes of training with a checkpoint, so that a run longer than a working period goes on with ``--resume``
@@ -308,7 +309,12 @@ def make_parser(env_id: str | None = None, description: str | None = None) -> ar
     parser.add_argument("--env", default=env_id, help="required unless --resume")
     parser.add_argument("--algo", default="contrastive_rl", choices=list(ALGORITHMS))
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--steps", type=int, default=None, help="env steps (default: the yaml's n_timesteps)")
+    parser.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="env steps (default: the yaml's n_timesteps; with --resume: the run's new budget)",
+    )
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="hyperparameter overrides")
     parser.add_argument("--eval-freq", type=int, default=2_500)
     parser.add_argument("--eval-episodes", type=int, default=50)
@@ -335,6 +341,23 @@ def recorded_argv(run_dir: Path) -> list[str]:
     return json.loads(run_file.read_text())["argv"]
 
 
+def without_option(argv: list[str], option: str) -> list[str]:
+    """
+    :param argv: Command-line arguments
+    :param option: An option that takes one value, e.g. ``"--steps"``
+    :return: The arguments without that option and its value
+    """
+    kept, skip = [], False
+    for argument in argv:
+        if skip:
+            skip = False
+        elif argument == option:
+            skip = True
+        else:
+            kept.append(argument)
+    return kept
+
+
 def recorded_entry(run_dir: Path) -> dict[str, Any] | None:
     """
     :param run_dir: The ``--out`` folder of a ``train_eval`` run
@@ -353,8 +376,10 @@ def main(env_id: str | None = None, results_name: str | None = None, description
     args = parser.parse_args()
     entry = None
     if args.resume is not None:
-        session_minutes = args.session_minutes
+        session_minutes, steps = args.session_minutes, args.steps
         sys.argv = [sys.argv[0], *recorded_argv(args.resume)]
+        if steps is not None:  # a new budget for the run (a rung that won goes on): the rest of its command stays
+            sys.argv = [sys.argv[0], "--steps", str(steps), *without_option(sys.argv[1:], "--steps")]
         # The yaml entry the run started with, whatever the file says now: its envs are rebuilt from it.
         entry = recorded_entry(args.resume)
         args = parser.parse_args(sys.argv[1:])

@@ -78,7 +78,17 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path):
     # Every evaluation, before and after each resume, on one grid: every 166 steps of the 3 envs.
     assert all(t % (500 // 3 * 3) == 0 for t in timesteps), timesteps
 
+    # A finished run goes on to a new budget, its command otherwise the same.
+    longer = resume("--steps", str(STEPS + CHECKPOINT_FREQ))
+    assert longer["complete"] and STEPS + CHECKPOINT_FREQ <= longer["steps"] < STEPS + CHECKPOINT_FREQ + 16 * 3
+    assert longer["curve_timesteps"][: len(timesteps)] == timesteps and longer["curve_timesteps"][-1] > timesteps[-1]
+    argv = json.loads((out / "run.json").read_text())["argv"]
+    assert argv.count("--steps") == 1 and argv[argv.index("--steps") + 1] == str(STEPS + CHECKPOINT_FREQ)
+    assert [a for a in argv if a != "--steps" and a != str(STEPS + CHECKPOINT_FREQ)] == [
+        a for a in recorded["argv"] if a != "--steps" and a != str(STEPS)
+    ], "the rest of the command is the recorded one"
     # The envs of a resumed run are built from its recorded entry, not from the file.
+    recorded = json.loads((out / "run.json").read_text())
     (out / "run.json").write_text(json.dumps({**recorded, "entry": {**recorded["entry"], "env_wrapper": "nope.Nope"}}))
     result = subprocess.run(
         [sys.executable, "-m", "benchmarks.train_eval", "--resume", str(out)],
