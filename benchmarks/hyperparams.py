@@ -32,8 +32,8 @@ ALGORITHMS: dict[str, tuple[type[BaseAlgorithm], Path]] = {
 # Keys of the rl-zoo format that are not arguments of the algorithm.
 ZOO_ONLY = {"n_timesteps", "policy", "frame_stack", "callback", "monitor_kwargs"}
 # Keys that say how to build the envs (kept by load_hyperparams, consumed by train_eval.make_envs):
-# rl-zoo's normalize, n_envs and env_wrapper, and vec_env_class ("dummy" or "subproc", rl-zoo's --vec-env).
-ENV_KEYS = ("normalize", "n_envs", "env_wrapper", "vec_env_class")
+# rl-zoo's normalize, n_envs, env_wrapper and env_kwargs, and vec_env_class ("dummy" or "subproc", rl-zoo's --vec-env).
+ENV_KEYS = ("normalize", "n_envs", "env_wrapper", "env_kwargs", "vec_env_class")
 # Yaml strings that rl-zoo evaluates, with the names its entries use.
 EVALUATED = {"policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs", "normalize"}
 

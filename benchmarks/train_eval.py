@@ -86,6 +86,7 @@ def make_envs(
     n_envs: int = 1,
     vec_env_class: str = "dummy",
     env_wrapper: Any = None,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> tuple[VecEnv, VecEnv]:
     """
     :param env_id: The env
@@ -95,6 +96,7 @@ def make_envs(
     :param n_envs: Number of training envs (rl-zoo's ``n_envs``); evaluation uses one
     :param vec_env_class: ``"dummy"`` (one process) or ``"subproc"`` (one process per training env)
     :param env_wrapper: rl-zoo's ``env_wrapper`` (see ``make_wrapper``), applied to every env
+    :param env_kwargs: rl-zoo's ``env_kwargs``: keyword arguments of ``gym.make``, for every env
     :return: The training env and the evaluation env (its normalisation frozen, synced from training; it
         reports the final distance to the goal through ``GoalDistanceInfo``; its images channels first, as SB3
         wraps the training env, so that ``EvalCallback`` sees the same wrappers)
@@ -102,7 +104,7 @@ def make_envs(
     if vec_env_class not in VEC_ENV_CLASSES:
         raise ValueError(f"Unknown vec_env_class {vec_env_class!r}: choose one of {sorted(VEC_ENV_CLASSES)}.")
     wrap = make_wrapper(env_wrapper)
-    kwargs = dict(wrapper_class=wrap, monitor_kwargs={"info_keywords": ("is_success",)})
+    kwargs = dict(wrapper_class=wrap, env_kwargs=env_kwargs, monitor_kwargs={"info_keywords": ("is_success",)})
     # Forked workers inherit the registered ids (sb3_contrastive's and gymnasium-robotics').
     vec_env_kwargs = {"start_method": "fork"} if vec_env_class == "subproc" else None
     env = make_vec_env(

@@ -56,6 +56,17 @@ def test_every_suite_names_registered_envs_and_configured_agents(name):
             assert model.learning_starts >= env.num_envs * episode_steps, (env_id, agent, model.learning_starts)
 
 
+def test_make_envs_passes_env_kwargs_to_every_env():
+    env, eval_env = make_envs(
+        "sb3_contrastive/SawyerPushStateGoal-v0", normalize=False, gamma=0.99, seed=0, n_envs=2, env_kwargs={"hold": True}
+    )
+    assert all(e.unwrapped.hold for e in [*env.envs, *eval_env.envs])
+    plain, _ = make_envs("sb3_contrastive/SawyerPushStateGoal-v0", normalize=False, gamma=0.99, seed=0)
+    assert not plain.envs[0].unwrapped.hold
+    with pytest.raises(ValueError, match="Unknown goal 'nope'"):
+        make_envs("sb3_contrastive/SawyerPush-v0", normalize=False, gamma=0.99, seed=0, env_kwargs={"goal": "nope"})
+
+
 def test_baselines_use_her_with_future_goals_and_td3_gets_gaussian_noise():
     _, sac = load_hyperparams("FetchReach-v4", "sac_her")
     assert sac["replay_buffer_class"].__name__ == "HerReplayBuffer"
