@@ -37,8 +37,8 @@ FetchPush-v4:
   # benchmarks/experiments/fetch_push_goals.md). With hold, once the block is at its target the goal commands the
   # gripper where it is: under the paper's goal the gripper pushes the block on (22 of 26 blocks that reached the
   # goal left it, against 5 of 26 with hold, same models and episodes); trained with hold, final-step success 0.10
-  # and time at goal 0.09 over the 100k-250k evaluations (seed 0), against 0.02-0.04 and 0.04 for the paper's goal
-  # (seeds 0 and 1), any-step 0.13 against 0.14-0.28 (benchmarks/experiments/push_hold.md). The paper's goal:
+  # and 0.13 and time at goal 0.09 and 0.11 over the 100k-250k evaluations (seeds 0 and 1), against 0.02-0.04 and 0.04
+  # for the paper's goal, any-step 0.13-0.16 against 0.14-0.28 (benchmarks/experiments/push_hold.md). The paper's goal:
   # env_wrapper: sb3_contrastive.envs.state_goals.FetchStateGoal (hold off, the runs before this change).
   env_wrapper:
     - sb3_contrastive.envs.state_goals.FetchStateGoal:
