@@ -249,6 +249,16 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
         {"env_wrapper": {"sb3_contrastive.envs.state_goals.FetchStateGoal": {"hold": True}}},
     ),
     "contrastive_rl_paper_goal": ("contrastive_rl", {"env_wrapper": "sb3_contrastive.envs.state_goals.FetchStateGoal"}),
+    # The hold goal with layer norm, one change from the shipped entry: trained with the paper's goal, layer norm's
+    # 250k model knocked the block off the table in 30 % of held-out episodes, the entry's seed 1, gamma 0.9 and the
+    # overlapped loop in 60-70 % (benchmarks/experiments/push_hold.md).
+    "contrastive_rl_hold_goal_layer_norm": (
+        "contrastive_rl",
+        {
+            "env_wrapper": {"sb3_contrastive.envs.state_goals.FetchStateGoal": {"hold": True}},
+            "policy_kwargs": {"layer_norm": True},
+        },
+    ),
     # The same hold on the sawyer state goals (the hand and the gripper commanded where they are while the object is at
     # the goal), an option of the env.
     "contrastive_rl_sawyer_hold_goal": ("contrastive_rl", {"env_kwargs": {"hold": True}}),

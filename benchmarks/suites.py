@@ -215,6 +215,7 @@ SUITES = {
             "contrastive_rl_gripper_behind_goal",
             "contrastive_rl_hold_goal",
             "contrastive_rl_paper_goal",
+            "contrastive_rl_hold_goal_layer_norm",
             "contrastive_rl_gamma_0_9",
             "contrastive_rl_layer_norm",
             "contrastive_rl_residual_5x256",
