@@ -38,8 +38,9 @@ def test_learn_with_subproc_vec_env():
 def test_learn_with_vec_normalize():
     env = VecNormalize(DummyVecEnv([make_point_env]), norm_reward=False)
     model = ContrastiveRL("MultiInputPolicy", env, **FAST).learn(500)
-    # The buffer keeps the original observations; samples come out normalised with the env's statistics.
-    assert np.abs(model.replay_buffer.observations["observation"]).max() <= 1.0
+    # The buffer keeps the original observations; samples come out normalised with the env's statistics. SB3 takes
+    # an episode's last observation back from VecNormalize's normalised one (unnormalize_obs), to float32 rounding.
+    assert np.abs(model.replay_buffer.observations["observation"]).max() <= 1.0 + 1e-5
     raw = model.replay_buffer.sample(2_000).observations["observation"].numpy()
     normalised = model.replay_buffer.sample(2_000, env=env).observations["observation"].numpy()
     assert abs(raw.std() - normalised.std()) > 0.2 and abs(normalised.mean()) < 0.2
