@@ -85,7 +85,10 @@ class Job:
         ]  # fmt: skip
 
     def complete(self) -> bool:
-        """:return: Whether the run has ended (a summary that no ``--session-minutes`` stop left resumable)"""
+        """
+        :return: Whether the run has ended: its summary says so (not one of a ``--session-minutes`` stop, nor one
+            written after an evaluation during training)
+        """
         summary = self.out / "summary.json"
         # Summaries from before train_eval recorded "complete" are of runs that ended.
         return summary.exists() and json.loads(summary.read_text()).get("complete", True)

@@ -14,7 +14,8 @@ minutes of training with a checkpoint, so that a run longer than a working perio
 (``benchmarks/baselines/``). Writes SB3's ``progress.csv`` and tensorboard events, ``model.zip``,
 ``evaluations.npz``, ``curve.png`` (deterministic success over training) and ``summary.json`` (with the
 command, and the machine and load of each working period) into ``--out`` (default
-``benchmarks/results/<env>/seed_<seed>``).
+``benchmarks/results/<env>/seed_<seed>``). The summary and the curve are rewritten after every evaluation, with the
+last evaluation's success (``"evaluated": "last evaluation"``), and at the end with the final model's.
 """
 
 import argparse
@@ -37,7 +38,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import torch as th
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
@@ -185,9 +186,16 @@ def train_eval(
     out.mkdir(parents=True, exist_ok=True)
     env, eval_env = make_envs(env_id, gamma=hyperparams.get("gamma", 0.99), seed=seed, **{"normalize": False, **env_settings})
     hyperparams = make_action_noise(hyperparams, env.action_space.shape[0])
-    # EvalCallback counts calls, each of which is one step of every training env.
+    # EvalCallback counts calls, each of which is one step of every training env. After each evaluation the run's
+    # summary and curve are rewritten from it, so that a run killed between checkpoints leaves them up to date.
     callback = GoalEvalCallback(
-        eval_env, eval_freq=max(eval_freq // env.num_envs, 1), n_eval_episodes=eval_episodes, log_path=str(out)
+        eval_env,
+        eval_freq=max(eval_freq // env.num_envs, 1),
+        n_eval_episodes=eval_episodes,
+        log_path=str(out),
+        callback_after_eval=ConvertCallback(
+            lambda _locals, _globals: bool(write_summary(callback.latest(), final_model=False))
+        ),
     )
     checkpoint = latest_checkpoint(out / "checkpoints") if resume else None
     if checkpoint is None:
@@ -221,6 +229,63 @@ def train_eval(
         checkpointer = ResumableCheckpoint(checkpoint_freq, out / "checkpoints", run_state)
         callbacks.append(checkpointer)
 
+    def write_summary(final: dict[str, float], final_model: bool, train_seconds: float | None = None) -> dict[str, Any]:
+        """
+        :param final: The success measures (``evaluate_success``'s keys) of the final model, or of the last evaluation
+        :param final_model: Whether they are the final model's (at the end of this process) or the last evaluation's
+        :param train_seconds: The run's seconds of training (default: until now)
+        :return: The summary, also written to ``summary.json``, with ``curve.png`` beside it
+        """
+        train_seconds = seconds_before + time.perf_counter() - start if train_seconds is None else train_seconds
+        summary = {
+            "env": env_id,
+            "algo": algo,
+            "seed": seed,
+            "steps": model.num_timesteps,
+            "n_envs": env.num_envs,
+            "device": str(model.device),
+            "max_minutes": max_minutes,
+            # Whether the run is over (its steps or its wall-clock budget spent), or only this working period (a
+            # --session-minutes stop, which --resume goes on from, or a summary written during training).
+            "complete": final_model and (model.num_timesteps >= steps or session_budget >= run_budget),
+            "overrides": {key: repr(value) for key, value in (overrides or {}).items()},
+            # What VecNormalize scaled during training (both False without it).
+            "norm_obs": isinstance(env, VecNormalize) and env.norm_obs,
+            "norm_reward": isinstance(env, VecNormalize) and env.norm_reward,
+            "init_from": None if init_from is None else str(init_from),
+            "train_seconds": round(train_seconds, 1),
+            "env_steps_per_second": round(model.num_timesteps / train_seconds, 1),
+            # What the success keys measured: the final model's own episodes, or the last evaluation's.
+            "evaluated": "final model" if final_model else "last evaluation",
+            "curve_timesteps": callback.evaluations_timesteps,
+            "curve_train_seconds": [round(seconds, 1) for seconds in callback.train_seconds_history],
+            "curve_success_any": callback.success_any_history,
+            "curve_success_final": [float(np.mean(s)) for s in callback.evaluations_successes],
+            "curve_time_at_goal": callback.time_at_goal_history,
+            "curve_final_distance": callback.final_distance_history,
+            **final,
+            "command": shlex.join(["python", "-m", "benchmarks.train_eval", *sys.argv[1:]]),
+            "machine": machine(),
+            "periods": run_state()["periods"],
+        }
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+        fig, ax = plt.subplots(figsize=(5, 3.2))
+        ax.plot(summary["curve_timesteps"], summary["curve_success_any"], marker="o", label="any step")
+        ax.plot(summary["curve_timesteps"], summary["curve_success_final"], marker="s", label="final step")
+        ax.plot(summary["curve_timesteps"], summary["curve_time_at_goal"], marker="^", label="time at goal")
+        ax.set(
+            xlabel="env steps",
+            ylabel="success rate",
+            ylim=(-0.02, 1.02),
+            title=f"{algorithm_class.__name__} on {env_id} (seed {seed})",
+        )
+        ax.grid(alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / "curve.png", dpi=120)
+        plt.close(fig)
+        return summary
+
     start = time.perf_counter()
     model.learn(
         max(steps - model.num_timesteps, 0), callback=callbacks, progress_bar=True, reset_num_timesteps=checkpoint is None
@@ -237,53 +302,7 @@ def train_eval(
     final = evaluate_success(
         algorithm_class.load(out / "model", env=eval_env, device=device), eval_env, n_eval_episodes=eval_episodes
     )
-    summary = {
-        "env": env_id,
-        "algo": algo,
-        "seed": seed,
-        "steps": model.num_timesteps,
-        "n_envs": env.num_envs,
-        "device": str(model.device),
-        "max_minutes": max_minutes,
-        # Whether the run is over (its steps or its wall-clock budget spent), or only this working period (a
-        # --session-minutes stop, which --resume goes on from).
-        "complete": model.num_timesteps >= steps or session_budget >= run_budget,
-        "overrides": {key: repr(value) for key, value in (overrides or {}).items()},
-        # What VecNormalize scaled during training (both False without it).
-        "norm_obs": isinstance(env, VecNormalize) and env.norm_obs,
-        "norm_reward": isinstance(env, VecNormalize) and env.norm_reward,
-        "init_from": None if init_from is None else str(init_from),
-        "train_seconds": round(train_seconds, 1),
-        "env_steps_per_second": round(model.num_timesteps / train_seconds, 1),
-        "curve_timesteps": callback.evaluations_timesteps,
-        "curve_train_seconds": [round(seconds, 1) for seconds in callback.train_seconds_history],
-        "curve_success_any": callback.success_any_history,
-        "curve_success_final": [float(np.mean(s)) for s in callback.evaluations_successes],
-        "curve_time_at_goal": callback.time_at_goal_history,
-        "curve_final_distance": callback.final_distance_history,
-        **final,
-        "command": shlex.join(["python", "-m", "benchmarks.train_eval", *sys.argv[1:]]),
-        "machine": machine(),
-        "periods": run_state()["periods"],
-    }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-
-    fig, ax = plt.subplots(figsize=(5, 3.2))
-    ax.plot(summary["curve_timesteps"], summary["curve_success_any"], marker="o", label="any step")
-    ax.plot(summary["curve_timesteps"], summary["curve_success_final"], marker="s", label="final step")
-    ax.plot(summary["curve_timesteps"], summary["curve_time_at_goal"], marker="^", label="time at goal")
-    ax.set(
-        xlabel="env steps",
-        ylabel="success rate",
-        ylim=(-0.02, 1.02),
-        title=f"{algorithm_class.__name__} on {env_id} (seed {seed})",
-    )
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "curve.png", dpi=120)
-    plt.close(fig)
-    return summary
+    return write_summary(final, final_model=True, train_seconds=train_seconds)
 
 
 def parse_overrides(pairs: list[str]) -> dict[str, Any]:

@@ -43,9 +43,14 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path):
         time.sleep(0.2)
     process.send_signal(signal.SIGKILL)  # mid-training, perhaps mid-episode or mid-save
     process.wait()
-    assert not (out / "summary.json").exists(), "the run was killed before it finished"
     checkpoint = latest_checkpoint(out / "checkpoints")
     assert checkpoint is not None
+    # The killed run's summary and curve are those of its last evaluation, marked as a run that has not ended.
+    killed = json.loads((out / "summary.json").read_text())
+    assert not killed["complete"] and killed["evaluated"] == "last evaluation" and (out / "curve.png").exists()
+    assert killed["curve_timesteps"] and killed["steps"] >= killed["curve_timesteps"][-1]
+    for key in ("success_any", "success_final", "time_at_goal"):
+        assert killed[key] == killed[f"curve_{key}"][-1], key
     before = load_from_pkl(checkpoint / "replay_buffer.pkl")
     state = json.loads((checkpoint / "state.json").read_text())
     assert state["num_timesteps"] >= CHECKPOINT_FREQ and state["evaluations"]["timesteps"]

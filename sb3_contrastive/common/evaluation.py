@@ -106,8 +106,8 @@ class GoalEvalCallback(EvalCallback):
     (``GoalDistanceInfo``), ``eval/final_goal_distance``. Their histories are kept in ``success_any_history``,
     ``time_at_goal_history`` and ``final_distance_history`` and saved beside ``evaluations.npz``;
     ``train_seconds_history`` holds the wall-clock seconds of training (evaluations excluded) at each
-    evaluation. ``history()`` returns all of it, and ``restore(history)`` (before ``learn``) continues it, e.g.
-    when a run resumes from a checkpoint.
+    evaluation. ``history()`` returns all of it, ``latest()`` the last evaluation, and ``restore(history)`` (before
+    ``learn``) continues it, e.g. when a run resumes from a checkpoint.
     """
 
     _restored: dict[str, list] | None = None
@@ -161,6 +161,21 @@ class GoalEvalCallback(EvalCallback):
             "train_seconds": list(self.train_seconds_history),
             "seconds_now": [self.train_seconds()],
         }
+
+    def latest(self) -> dict[str, float]:
+        """
+        :return: The last evaluation, in ``evaluate_success``'s keys (``final_distance`` where it was recorded)
+        """
+        if not self.evaluations_timesteps:
+            raise RuntimeError("No evaluation has run yet: call latest() after the callback's first evaluation.")
+        latest = {
+            "success_any": self.success_any_history[-1],
+            "success_final": float(np.mean(self.evaluations_successes[-1])),
+            "time_at_goal": self.time_at_goal_history[-1],
+        }
+        if len(self.final_distance_history) == len(self.evaluations_timesteps):
+            latest["final_distance"] = self.final_distance_history[-1]
+        return {**latest, "mean_reward": float(np.mean(self.evaluations_results[-1]))}
 
     def restore(self, history: dict[str, list]) -> None:
         """
