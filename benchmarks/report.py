@@ -176,7 +176,8 @@ PROTOCOL = """\
 Every number below was measured on 2 CPU cores (x86_64 Linux, AMD EPYC where a summary records the CPU), 24 GiB, no
 GPU, torch's CPU build at one thread a run, at most two runs at once. A cell is the mean over seeds (± the standard
 deviation where there are several) of the final model's deterministic evaluation (`summary.json`: 50 episodes, 30 on
-the short reach and maze budgets), read three ways, beside a floor:
+the short reach and maze budgets; for a run in progress, of its last stop's model, or of its last evaluation where its
+summary says `"evaluated": "last evaluation"`), read three ways, beside a floor:
 
 - **any-step**: the share of episodes with `is_success` at some step, the paper's metric;
 - **final-step**: `is_success` at the last step, what SB3's `EvalCallback` and `evaluate_policy` report;
@@ -210,8 +211,13 @@ def _mean_minutes(summaries: list[dict[str, Any]]) -> str:
 
 
 def _steps(summaries: list[dict[str, Any]]) -> str:
-    steps = float(np.mean([s["steps"] for s in summaries]))
-    return f"{steps / 1e6:.2f}M" if steps >= 1e6 else f"{steps / 1e3:.0f}k"
+    """:return: The seeds' env steps, or their range where they differ (seeds in progress at different steps)"""
+
+    def text(steps: float) -> str:
+        return f"{steps / 1e6:.2f}M" if steps >= 1e6 else f"{steps / 1e3:.0f}k"
+
+    low, high = text(min(s["steps"] for s in summaries)), text(max(s["steps"] for s in summaries))
+    return low if low == high else f"{low}-{high}"
 
 
 def floor(run: Run, summaries: list[dict[str, Any]]) -> str:

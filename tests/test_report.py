@@ -53,6 +53,10 @@ def test_a_cell_is_the_mean_over_seeds_of_the_summaries(tmp_path, monkeypatch):
     assert cells["minutes"] == "15" and cells["env steps"] == "250k" and cells["seeds"] == "2"
     assert cells["floor"] == f"{np.mean([np.mean(f) for f in floors]):.2f}"
     assert cells["agent"] == "ours (in progress)"  # a run that a working period stopped says so
+    # Seeds stopped at different env steps show their range, not a mean that no seed ran.
+    behind = json.loads((folder / "summary.json").read_text())
+    (folder / "summary.json").write_text(json.dumps({**behind, "steps": 1_200_000}))
+    assert report.run_cells(report.Run("ours", "suite/Task-v0/agent"))["env steps"] == "250k-1.20M"
 
 
 def test_a_run_without_a_metric_or_a_floor_shows_a_dash(tmp_path, monkeypatch):
