@@ -260,7 +260,7 @@ def train_eval(
             "curve_timesteps": callback.evaluations_timesteps,
             "curve_train_seconds": [round(seconds, 1) for seconds in callback.train_seconds_history],
             "curve_success_any": callback.success_any_history,
-            "curve_success_final": [float(np.mean(s)) for s in callback.evaluations_successes],
+            "curve_success_final": [float(np.mean(s, dtype=np.float64)) for s in callback.evaluations_successes],
             "curve_time_at_goal": callback.time_at_goal_history,
             "curve_final_distance": callback.final_distance_history,
             **final,

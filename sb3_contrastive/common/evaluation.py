@@ -170,7 +170,7 @@ class GoalEvalCallback(EvalCallback):
             raise RuntimeError("No evaluation has run yet: call latest() after the callback's first evaluation.")
         latest = {
             "success_any": self.success_any_history[-1],
-            "success_final": float(np.mean(self.evaluations_successes[-1])),
+            "success_final": float(np.mean(self.evaluations_successes[-1], dtype=np.float64)),
             "time_at_goal": self.time_at_goal_history[-1],
         }
         if len(self.final_distance_history) == len(self.evaluations_timesteps):
