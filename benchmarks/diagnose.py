@@ -357,10 +357,13 @@ def main() -> None:
         parser.error("give both --gripper and --object, or neither")
     if args.group < 1:
         parser.error(f"--group {args.group} is not a number of transitions per episode: give 1 or more, e.g. 16")
+    model = args.model or args.run / "model.zip"
+    if not model.is_file():
+        parser.error(f"no model at {model}: give --model the zip of a saved model, or --run a folder holding model.zip")
     layout = None if args.gripper is None else (args.gripper, args.object)
     diagnosis = diagnose(
         args.run,
-        args.model,
+        model,
         args.episodes,
         args.seed,
         layout,

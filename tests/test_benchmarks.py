@@ -16,6 +16,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from benchmarks.agents import AGENTS
 from benchmarks.diagnose import SUCCESS_KEY, at_goal_metrics, buffer_episodes, critic_metrics, diagnose, object_metrics
+from benchmarks.diagnose import main as diagnose_main
 from benchmarks.hyperparams import ALGORITHMS, ENV_KEYS, evaluate_strings, load_hyperparams, make_action_noise
 from benchmarks.suite import RESULTS, Job, launch, suite_jobs
 from benchmarks.suite_report import MILESTONE_CURVES, final_distances, floor_curve, plot_seeds, write_report
@@ -549,6 +550,19 @@ def test_diagnose_scores_a_run_on_held_out_episodes_and_its_training_buffer(tmp_
         diagnose(run, n_episodes=1, overrides={"env_wrapper": {wrapper: {"gripper": "above"}}})
     held = diagnose(run, n_episodes=3, n_batches=2, group=8, overrides={"env_wrapper": {wrapper: {"hold": True}}})
     assert held["overrides"] == {"env_wrapper": {wrapper: {"hold": True}}} and diagnosis["overrides"] == {}
+
+
+@pytest.mark.parametrize("model", [None, "gone.zip"])
+def test_diagnose_without_a_model_says_which_zip_is_missing(tmp_path, monkeypatch, capsys, model):
+    # A run folder whose model is not there (a checkpoint replaced while it was being copied, say): one line, no traceback.
+    (tmp_path / "run.json").write_text(json.dumps({"argv": ["--env", "FetchPush-v4"]}))
+    missing = tmp_path / (model or "model.zip")
+    argv = ["diagnose", "--run", str(tmp_path), *(["--model", str(missing)] if model else [])]
+    monkeypatch.setattr("sys.argv", argv)
+    with pytest.raises(SystemExit) as exit_info:
+        diagnose_main()
+    assert exit_info.value.code == 2 and f"no model at {missing}:" in capsys.readouterr().err
+    assert not (tmp_path / "diagnosis.json").exists()
 
 
 # SB3's HER agents: the algorithms whose entries are in benchmarks/baselines/.
