@@ -243,15 +243,22 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     },
     # The paper's goal until the block is at its target, then the gripper commanded where it is (FetchStateGoal's
     # hold): the paper's gripper slots on the target make a gripper that got the block there push it on. The rung
-    # that measured it, since shipped in the Fetch entries; and the entry as it was before, with the paper's goal.
+    # that measured it, since shipped in the Fetch entries; and the FetchPush entry as it was before, with the paper's
+    # goal. Both without the layer norm the FetchPush entry has since taken, as they ran.
     "contrastive_rl_hold_goal": (
         "contrastive_rl",
-        {"env_wrapper": {"sb3_contrastive.envs.state_goals.FetchStateGoal": {"hold": True}}},
+        {
+            "env_wrapper": {"sb3_contrastive.envs.state_goals.FetchStateGoal": {"hold": True}},
+            "policy_kwargs": {"layer_norm": False},
+        },
     ),
-    "contrastive_rl_paper_goal": ("contrastive_rl", {"env_wrapper": "sb3_contrastive.envs.state_goals.FetchStateGoal"}),
-    # The hold goal with layer norm, one change from the shipped entry: trained with the paper's goal, layer norm's
-    # 250k model knocked the block off the table in 30 % of held-out episodes, the entry's seed 1, gamma 0.9 and the
-    # overlapped loop in 60-70 % (benchmarks/experiments/push_hold.md).
+    "contrastive_rl_paper_goal": (
+        "contrastive_rl",
+        {"env_wrapper": "sb3_contrastive.envs.state_goals.FetchStateGoal", "policy_kwargs": {"layer_norm": False}},
+    ),
+    # The hold goal with layer norm, the rung that measured what the FetchPush entry now ships: trained with the
+    # paper's goal, layer norm's 250k model knocked the block off the table in 30 % of held-out episodes, the entry's
+    # seed 1, gamma 0.9 and the overlapped loop in 60-70 % (benchmarks/experiments/push_hold.md).
     "contrastive_rl_hold_goal_layer_norm": (
         "contrastive_rl",
         {

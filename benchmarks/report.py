@@ -138,11 +138,11 @@ FAMILIES: dict[str, tuple[Comparison, ...]] = {
     ),
     "Pushing": (
         Comparison("FetchPush-v4", "1M env steps (the paper's)", "fetch_push_1m", _runs(
-            "fetch_push_1m/FetchPush-v4", ("ContrastiveRL, the yaml entry before it took the hold goal (the paper's goal)",
+            "push_hold/FetchPush-v4", ("ContrastiveRL, the yaml entry (hold goal, layer norm)",
+                                       "contrastive_rl_hold_goal_layer_norm", False, "push_hold")) + _runs(
+            "fetch_push_1m/FetchPush-v4", ("ContrastiveRL, the yaml entry before hold and layer norm (the paper's goal)",
                                            "contrastive_rl"),
             (SMALL_SAC, "sac_her_8envs_utd_1_8", True, None, True)) + _runs(
-            "push_hold/FetchPush-v4", ("ContrastiveRL, the yaml entry (hold goal) with layer norm",
-                                       "contrastive_rl_hold_goal_layer_norm", False, "push_hold")) + _runs(
             "her_baselines/FetchPush-v4",
             ("SAC + HER as SB3's maintainers configure it, batch 1024, 1 update per 8 env steps",
              "sac_her_batch_1024_utd_1_8", True, "her_baselines"),

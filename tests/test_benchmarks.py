@@ -57,6 +57,27 @@ def test_every_suite_names_registered_envs_and_configured_agents(name):
             assert model.learning_starts >= env.num_envs * episode_steps, (env_id, agent, model.learning_starts)
 
 
+@pytest.mark.parametrize("agent", ["contrastive_rl_hold_goal", "contrastive_rl_hold_goal_layer_norm"])
+def test_the_hold_rungs_rebuild_the_runs_they_measured(agent):
+    # The rungs are changes from the shipped entry, which has since taken hold and layer norm: run anew, each must
+    # still train what its committed runs trained (their run.json: the entry they started from and their --set).
+    runs = sorted((RESULTS / "push_hold" / "FetchPush-v4" / agent).glob("seed_*/run.json"))
+    assert runs
+    algo, overrides = AGENTS[agent]
+    _, kwargs, env_settings = run_settings("FetchPush-v4", algo, overrides)
+    env, _ = make_envs("FetchPush-v4", normalize=False, gamma=0.99, seed=0, **env_settings)
+    policy = repr(ContrastiveRL("MultiInputPolicy", env, **{**kwargs, "buffer_size": 1_000}, device="cpu").policy)
+    for path in runs:
+        run = json.loads(path.read_text())
+        recorded = run_settings(
+            "FetchPush-v4", algo, parse_overrides(run["argv"][run["argv"].index("--set") + 1 :]), run["entry"]
+        )
+        assert recorded[2] == env_settings, path
+        assert {**recorded[1], "policy_kwargs": None} == {**kwargs, "policy_kwargs": None}, path
+        model = ContrastiveRL("MultiInputPolicy", env, **{**recorded[1], "buffer_size": 1_000}, device="cpu")
+        assert repr(model.policy) == policy, path  # the towers' layers, layer norms included
+
+
 def test_make_envs_passes_env_kwargs_to_every_env():
     env, eval_env = make_envs(
         "sb3_contrastive/SawyerPushStateGoal-v0", normalize=False, gamma=0.99, seed=0, n_envs=2, env_kwargs={"hold": True}

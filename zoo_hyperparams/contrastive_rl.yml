@@ -43,6 +43,12 @@ FetchPush-v4:
   env_wrapper:
     - sb3_contrastive.envs.state_goals.FetchStateGoal:
         hold: True
+  # A layer norm after every hidden layer of every tower: with the hold goal, seed 0's final-step success over the
+  # 275k-425k evaluations is 0.51 against 0.15 without it (the same seed), 0.49 over 750k-1M against 0.17 for the
+  # paper's goal without it; seed 1 (level with the hold goal without it over 100k-250k: 0.10 against 0.13) reaches
+  # 0.40 over 750k-1M. Final zips at 1M: 0.76 / 0.54 / 0.35 and 0.54 / 0.34 / 0.21 any-step / final-step / time
+  # at goal (benchmarks/experiments/push_hold.md). The entry without it: policy_kwargs "dict(layer_norm=False)".
+  policy_kwargs: "dict(layer_norm=True)"
   # For a CPU box: 4 envs and 32 updates per 64 env steps (update-to-data ratio 1/2) instead of the paper's 1
   # update per env step: 1/4 (4 or 8 envs) is level per minute and behind per env step, 1/8 (4 or 8 envs) and 8 envs
   # at 1/2 behind on both (benchmarks/experiments/data_axis.md).
