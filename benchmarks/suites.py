@@ -216,6 +216,7 @@ SUITES = {
             "contrastive_rl_hold_goal",
             "contrastive_rl_paper_goal",
             "contrastive_rl_hold_goal_layer_norm",
+            "contrastive_rl_16_per_episode",
             "contrastive_rl_gamma_0_9",
             "contrastive_rl_layer_norm",
             "contrastive_rl_residual_5x256",
