@@ -224,7 +224,9 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
     },
     # The entry with batches of 16 transitions per episode (sb3_contrastive's transitions_per_episode), so that 15 of a
     # row's 255 negatives are its own episode's goals: the failing critics rank a row's future goal first little more
-    # often than one that only tells episodes apart would (benchmarks.diagnose's episode chance).
+    # often than one that only tells episodes apart would (benchmarks.diagnose's episode chance). On the entry with
+    # hold and layer norm it narrowed the seeds' spread but lost on their mean and left that ranking where it was
+    # (benchmarks/experiments/push_hold.md).
     "contrastive_rl_16_per_episode": ("contrastive_rl", {"transitions_per_episode": 16}),
     # STABLE_CRL's choices one at a time on the entry, first its layer norm (after every hidden layer of every tower):
     # STABLE_CRL as a whole stays at the FetchPush floor, and this measures its choices apart on push.
