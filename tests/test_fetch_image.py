@@ -225,7 +225,8 @@ def test_contrastive_rl_runs_on_fetch_images(task):
 
 def test_perturbation_figures_aggregate_the_seeded_repeats():
     """Each variant's mean and std are over repeats whose env is seeded seed + repeat (stochastic actions, seeded)."""
-    model = ContrastiveRL("MultiInputPolicy", gym.make(IDS["reach"]), **TINY)
+    # Seeded weights: with whatever weights the test order leaves, the untrained policy can miss in every repeat.
+    model = ContrastiveRL("MultiInputPolicy", gym.make(IDS["reach"]), seed=0, **TINY)
     th.manual_seed(0)
     original = {"original": {}}
     results = evaluate_perturbations(model, IDS["reach"], original, n_eval_episodes=4, n_repeats=3, deterministic=False)
