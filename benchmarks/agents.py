@@ -268,9 +268,12 @@ AGENTS: dict[str, tuple[str, dict[str, Any]]] = {
             "policy_kwargs": {"layer_norm": True},
         },
     ),
-    # The same hold on the sawyer state goals (the hand and the gripper commanded where they are while the object is at
-    # the goal), an option of the env.
-    "contrastive_rl_sawyer_hold_goal": ("contrastive_rl", {"env_kwargs": {"hold": True}}),
+    # FetchPush's winner on the sawyer state goals: hold (the hand and the gripper commanded where they are while the
+    # object is at the goal, an option of the env) and layer norm in the towers.
+    "contrastive_rl_sawyer_hold_goal_layer_norm": (
+        "contrastive_rl",
+        {"env_kwargs": {"hold": True}, "policy_kwargs": {"layer_norm": True}},
+    ),
     # Deeper towers of the 1000-layer networks' kind (residual blocks, layer norm, SiLU), at the depth these cores
     # afford: 5 layers of 256 in 2 residual blocks of 2 cost 3.0x the entry's gradient step, 9 layers 5.9x (the
     # entry's [256, 256] with layer norm 1.07x; ratios measured side by side at one thread, beside other jobs).

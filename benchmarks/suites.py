@@ -237,7 +237,7 @@ SUITES = {
     # (benchmarks/experiments/sawyer_push_1m.md), beside SAC + HER and TQC + HER scaled to this CPU (its sawyer entry).
     "sawyer_push_1m": Suite(
         tasks={"sb3_contrastive/SawyerPushStateGoal-v0": PAPER_BUDGET},
-        agents=["contrastive_rl", "sac_her_8envs_utd_1_8_sawyer", "tqc_her_cpu", "contrastive_rl_sawyer_hold_goal"],
+        agents=["contrastive_rl", "sac_her_8envs_utd_1_8_sawyer", "tqc_her_cpu", "contrastive_rl_sawyer_hold_goal_layer_norm"],
         seeds=[0],
     ),
     # F.2 (Fig. 9): contrastive RL against the model-based baseline on sawyer push, the 7-d goal's first 1, 3, 5 and 7

@@ -8,6 +8,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import pytest
 import torch as th
 from gymnasium.wrappers import TimeLimit
+from stable_baselines3.common.utils import set_random_seed
 
 from sb3_contrastive.envs import PointReachEnv
 
@@ -17,6 +18,13 @@ th.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Slow tests first, the rest in file order: handed out in this order, the workers end on short tests, together."""
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
+@pytest.fixture(autouse=True)
+def seed_each_test() -> None:
+    """Start every test from the same random state (python, numpy, torch), whatever ran before it in its worker, so
+    that a model built or a buffer sampled without a seed is the same in CI as when its file runs alone."""
+    set_random_seed(0)
 
 
 # Small, fast settings shared by the behaviour tests (the defaults are the paper's, sized for 1M steps).
