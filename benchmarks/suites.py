@@ -230,7 +230,15 @@ SUITES = {
     # (benchmarks/experiments/her_baselines.md).
     "her_baselines": Suite(
         tasks={"FetchPush-v4": PAPER_BUDGET},
-        agents=["contrastive_rl", "sac_her_batch_1024_utd_1_8", "tqc_her_cpu", "tqc_her_cpu_utd_1_2"],
+        # contrastive_rl: the entry as it ships, whose runs are push_hold's hold + layer norm rung (a link to them);
+        # contrastive_rl_paper_goal: the entry before hold and layer norm, as it ran here.
+        agents=[
+            "contrastive_rl",
+            "contrastive_rl_paper_goal",
+            "sac_her_batch_1024_utd_1_8",
+            "tqc_her_cpu",
+            "tqc_her_cpu_utd_1_2",
+        ],
         seeds=[0, 1],
     ),
     # fetch_push_1m's protocol on sawyer push with the paper code's 7-d goal, through its yaml entry

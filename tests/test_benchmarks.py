@@ -57,11 +57,25 @@ def test_every_suite_names_registered_envs_and_configured_agents(name):
             assert model.learning_starts >= env.num_envs * episode_steps, (env_id, agent, model.learning_starts)
 
 
-@pytest.mark.parametrize("agent", ["contrastive_rl_hold_goal", "contrastive_rl_hold_goal_layer_norm"])
-def test_the_hold_rungs_rebuild_the_runs_they_measured(agent):
-    # The rungs are changes from the shipped entry, which has since taken hold and layer norm: run anew, each must
+def wrappers_listed(env_settings: dict) -> dict:
+    """rl-zoo's ``env_wrapper`` as a list (a --set gives one wrapper's dict, a yaml entry a list of them)."""
+    wrapper = env_settings.get("env_wrapper")
+    return {**env_settings, "env_wrapper": wrapper if isinstance(wrapper, list) else [wrapper]}
+
+
+@pytest.mark.parametrize(
+    "suite, agent",
+    [
+        ("push_hold", "contrastive_rl_hold_goal"),
+        ("push_hold", "contrastive_rl_hold_goal_layer_norm"),
+        ("her_baselines", "contrastive_rl"),  # the entry as it ships: push_hold's hold + layer norm runs
+        ("her_baselines", "contrastive_rl_paper_goal"),  # the entry before hold and layer norm
+    ],
+)
+def test_the_fetch_push_agents_rebuild_the_runs_they_measured(suite, agent):
+    # The agents are changes from the shipped entry, which has since taken hold and layer norm: run anew, each must
     # still train what its committed runs trained (their run.json: the entry they started from and their --set).
-    runs = sorted((RESULTS / "push_hold" / "FetchPush-v4" / agent).glob("seed_*/run.json"))
+    runs = sorted((RESULTS / suite / "FetchPush-v4" / agent).glob("seed_*/run.json"))
     assert runs
     algo, overrides = AGENTS[agent]
     _, kwargs, env_settings = run_settings("FetchPush-v4", algo, overrides)
@@ -72,7 +86,7 @@ def test_the_hold_rungs_rebuild_the_runs_they_measured(agent):
         recorded = run_settings(
             "FetchPush-v4", algo, parse_overrides(run["argv"][run["argv"].index("--set") + 1 :]), run["entry"]
         )
-        assert recorded[2] == env_settings, path
+        assert wrappers_listed(recorded[2]) == wrappers_listed(env_settings), path
         assert {**recorded[1], "policy_kwargs": None} == {**kwargs, "policy_kwargs": None}, path
         model = ContrastiveRL("MultiInputPolicy", env, **{**recorded[1], "buffer_size": 1_000}, device="cpu")
         assert repr(model.policy) == policy, path  # the towers' layers, layer norms included
