@@ -242,10 +242,17 @@ SUITES = {
         seeds=[0, 1],
     ),
     # fetch_push_1m's protocol on sawyer push with the paper code's 7-d goal, through its yaml entry
-    # (benchmarks/experiments/sawyer_push_1m.md), beside SAC + HER and TQC + HER scaled to this CPU (its sawyer entry).
+    # (benchmarks/experiments/sawyer_push_1m.md), beside SAC + HER and TQC + HER scaled to this CPU (its sawyer entry),
+    # and SAC + HER with batch 1024, the one HER baseline that learned FetchPush on this CPU (her_baselines.md).
     "sawyer_push_1m": Suite(
         tasks={"sb3_contrastive/SawyerPushStateGoal-v0": PAPER_BUDGET},
-        agents=["contrastive_rl", "sac_her_8envs_utd_1_8_sawyer", "tqc_her_cpu", "contrastive_rl_sawyer_hold_goal_layer_norm"],
+        agents=[
+            "contrastive_rl",
+            "sac_her_8envs_utd_1_8_sawyer",
+            "tqc_her_cpu",
+            "sac_her_batch_1024_utd_1_8",
+            "contrastive_rl_sawyer_hold_goal_layer_norm",
+        ],
         seeds=[0],
     ),
     # F.2 (Fig. 9): contrastive RL against the model-based baseline on sawyer push, the 7-d goal's first 1, 3, 5 and 7
