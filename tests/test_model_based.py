@@ -86,9 +86,11 @@ def test_image_log_density_is_a_gaussian_per_pixel_around_the_drawn_image():
     psi = critic.psi({"desired_goal": goals})
     assert phi.shape == (2, 4, 8) and psi.shape == (2, 4, 3 * 64 * 64) and psi.max() <= 1.0
     logits = critic.logits(phi, psi).detach().numpy()
-    # The pairwise form expands the square, which costs float32 a few digits of the sums' thousands.
+    # Both forms sum 3 x 64 x 64 float32 terms, the pairwise one after expanding the square: rounding leaves each sum
+    # off by about sqrt(n) float32 epsilons of its size (a wrong term would be off by a whole pixel's share or more).
     diagonal = th.as_tensor(logits).diagonal(dim1=1, dim2=2)
-    th.testing.assert_close(critic.logits(phi, psi, pairwise=False), diagonal, rtol=1e-5, atol=0)
+    rtol = 4 * np.sqrt(3 * 64 * 64) * np.finfo(np.float32).eps
+    th.testing.assert_close(critic.logits(phi, psi, pairwise=False), diagonal, rtol=rtol, atol=0)
     means = critic.mean_goal(phi).detach().numpy()
     assert means.shape == (2, 4, 3, 64, 64) and 0 <= means.min() and means.max() <= 1
     stds = critic.log_std().exp().detach().numpy()
